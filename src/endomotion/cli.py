@@ -1,0 +1,197 @@
+"""Command-line interface: parses arguments, calls the library, turns known errors into one-line messages.
+
+Exit codes: 0 success, 1 failed work, 2 usage error, 130 interrupted. ``--debug`` shows tracebacks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from . import __version__
+from .errors import EndomotionError, UsageError
+
+
+def _size(text: str) -> tuple[int, int]:
+    """``WIDTHxHEIGHT`` (as video people write it) -> ``(H, W)``."""
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT like 1280x720, got {text!r}") from None
+    if w < 16 or h < 16 or w % 2 or h % 2:
+        raise argparse.ArgumentTypeError(f"size must be even and at least 16x16, got {text!r}")
+    return h, w
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return v
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return v
+
+
+# -- commands -----------------------------------------------------------------------------------------
+
+def cmd_synth(args) -> int:
+    from .data.synth import SynthConfig, synthesize
+    from .utils.progress import RichProgress
+
+    cfg = SynthConfig(size=args.size, fps=args.fps, seconds=args.seconds, step=args.step, camera=args.camera,
+                      overlay=not args.no_overlay, texture=list(args.texture or []))
+    with RichProgress() as progress:
+        vids = synthesize(args.out, videos=args.videos, seconds=args.seconds, seed=args.seed, config=cfg,
+                          prefix=args.prefix, progress=progress)
+    print(f"wrote {len(vids)} synthetic video(s) to {args.out}")
+    return 0
+
+
+def cmd_fov(args) -> int:
+    from .fov.detect import detect_video
+
+    res = detect_video(args.video, frames=None if args.per_frame else args.samples)
+    if args.per_frame:
+        for i, c in zip(res.frame_indices, res.per_frame):
+            print(json.dumps({"frame": i, **(c.to_dict() if c else {"circle": None})}))
+    else:
+        print(json.dumps(res.circle.to_dict() if res.circle else {"circle": None}))
+    return 0
+
+
+def cmd_prepare(args) -> int:
+    from .data.prepare import PrepareConfig, prepare
+    from .utils.progress import RichProgress
+
+    cfg = PrepareConfig(dataset=args.dataset, crop=args.crop, quality=args.quality, split_seed=args.seed,
+                        split_file=args.split_file, labels=args.labels)
+    with RichProgress() as progress:
+        rep = prepare(args.inputs, args.out, cfg, progress=progress)
+    _print_prepare(rep)
+    return 1 if rep.failed and not (rep.prepared or rep.skipped) else 0
+
+
+def _print_prepare(rep) -> None:
+    counts = {s: sum(1 for v in rep.splits.values() if v == s) for s in ("train", "val", "test")}
+    print(f"database {rep.db}: {len(rep.splits)} videos, {rep.frames} frames "
+          f"({len(rep.prepared)} prepared, {len(rep.skipped)} already there, {len(rep.failed)} failed)")
+    print("splits: " + ", ".join(f"{s} {counts[s]} videos ({100 * rep.fractions.get(s, 0):.1f} %)" for s in counts)
+          + "  [val as a share of non-test frames]")
+    for vid, why in rep.failed.items():
+        print(f"failed: {vid}: {why}", file=sys.stderr)
+    for w in rep.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+
+
+def cmd_info(args) -> int:
+    from .io.store import FrameStore
+
+    db = FrameStore(args.db)
+    print(json.dumps({k: v for k, v in db.manifest.items() if k != "videos"}, indent=2))
+    for e in db.videos():
+        c = e.circle
+        circ = f"circle ({c['center_x']:.0f}, {c['center_y']:.0f}) r={c['radius']:.0f}" if c else "no circle"
+        print(f"{e.id:20s} {e.split:5s} {e.frames:7d} frames @ {e.fps:g} fps  {circ}")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from .demo import run_demo
+
+    return run_demo(args.out, videos=args.video, seed=args.seed, quick=args.quick)
+
+
+# -- parser -------------------------------------------------------------------------------------------
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="endomotion", description=__doc__.splitlines()[0] if __doc__ else None,
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.description = "Learn where a laparoscope's camera should move next, from recorded surgery videos."
+    p.add_argument("--version", action="version", version=f"endomotion {__version__}")
+    p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+
+    s = sub.add_parser("synth", help="write synthetic laparoscopy videos with exact ground-truth motion", formatter_class=fmt)
+    s.add_argument("out", type=Path, help="output folder")
+    s.add_argument("--videos", type=_positive_int, default=4, help="number of videos")
+    s.add_argument("--seconds", type=_positive_float, default=20.0, help="length of each video")
+    s.add_argument("--seed", type=int, default=0, help="seed (different seeds give disjoint videos)")
+    s.add_argument("--size", type=_size, default=(720, 1280), help="frame size WIDTHxHEIGHT")
+    s.add_argument("--fps", type=_positive_float, default=25.0)
+    s.add_argument("--step", type=_positive_int, default=5, help="frame step of the ground-truth motion table")
+    s.add_argument("--camera", choices=["policy", "still"], default="policy",
+                   help="policy: camera-assistant motion; still: camera fixed, tools and tissue move")
+    s.add_argument("--texture", nargs="+", type=Path, help="images, videos or .npy frame stacks to build the tissue from")
+    s.add_argument("--no-overlay", action="store_true", help="no burnt-in status text in the black border")
+    s.add_argument("--prefix", default="synth", help="video id prefix")
+    s.set_defaults(func=cmd_synth)
+
+    s = sub.add_parser("fov", help="detect the circular field of view of a video; prints JSON", formatter_class=fmt)
+    s.add_argument("video", type=Path)
+    s.add_argument("--per-frame", action="store_true", help="one JSON object per line per frame")
+    s.add_argument("--samples", type=_positive_int, default=32, help="frames sampled for the video-level circle")
+    s.set_defaults(func=cmd_fov)
+
+    s = sub.add_parser("prepare", help="crop videos to 240x320 and store them in a frame database with splits", formatter_class=fmt)
+    s.add_argument("inputs", nargs="+", type=Path, help="video files and/or folders")
+    s.add_argument("--out", type=Path, required=True, help="database folder")
+    s.add_argument("--dataset", choices=["cholec80", "heichole", "autolaparo", "generic"], default="generic")
+    s.add_argument("--crop", choices=["auto", "circle", "none"], default=None,
+                   help="auto: circle if found else whole frame; circle: fail without one; none: whole frame "
+                        "(default: auto, none for autolaparo)")
+    s.add_argument("--quality", type=_positive_int, default=90, help="JPEG quality of the store")
+    s.add_argument("--seed", type=int, default=0, help="split seed")
+    s.add_argument("--split-file", help="fixed split: JSON or CSV (video,split)")
+    s.add_argument("--labels", help="AutoLaparo label file (default: found beside the clips)")
+    s.set_defaults(func=cmd_prepare)
+
+    s = sub.add_parser("info", help="summarise a frame database", formatter_class=fmt)
+    s.add_argument("db", type=Path)
+    s.set_defaults(func=cmd_info)
+
+    s = sub.add_parser("demo", help="run the whole pipeline on the embedded default (synthetic data)", formatter_class=fmt)
+    s.add_argument("--out", type=Path, default=Path("demo-run"), help="run folder")
+    s.add_argument("--video", nargs="+", type=Path, help="use these videos instead of synthetic ones")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--quick", action="store_true", help="tiny data, for smoke tests")
+    s.set_defaults(func=cmd_demo)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except EndomotionError as e:
+        if args.debug:
+            raise
+        print(f"error: {e}", file=sys.stderr)
+        return e.exit_code
+    except (OSError, ValueError) as e:  # unexpected but user-facing (disk full, permissions, bad values)
+        if args.debug:
+            raise
+        print(f"error: {e} (run with --debug for details)", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,5 @@
+"""Field of view: circle detection and the crop that ``prepare`` takes."""
+
+from .crop import Circle, CropBox, apply_crop, crop_box_for_circle, full_frame_box
+
+__all__ = ["Circle", "CropBox", "apply_crop", "crop_box_for_circle", "full_frame_box"]

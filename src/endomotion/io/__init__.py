@@ -1,0 +1,1 @@
+"""Input/output: video decode/encode, frame store, motion tables, atomic writes."""

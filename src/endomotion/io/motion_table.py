@@ -1,0 +1,186 @@
+"""The motion table: the Parquet exchange format that every stage writes and reads.
+
+One row per frame pair ``(t, t+step)`` of a video:
+
+========== ========= ==============================================================
+column     type      meaning
+========== ========= ==============================================================
+video      string    video id
+frame      int64     index of frame ``t`` in the source video (its own frame rate)
+step       int64     ``dn``: the pair is ``(frame, frame + step)``
+tl_x..bl_y float32   ``duv`` (TL, TR, BR, BL corners, each x then y) in pixels at 240x320
+valid      bool      optional; ``False`` where an estimator failed (``duv`` is then NaN)
+========== ========= ==============================================================
+
+File metadata (Parquet key/value) records ``producer``, ``estimator``, ``resolution`` (``"240x320"``) and
+``convention``. Ground truth and estimates share the format.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from .. import WORK_SIZE, __version__
+from ..errors import MotionTableError
+from .atomic import atomic_path
+
+__all__ = ["MotionTable", "DUV_COLUMNS", "CONVENTION", "read_motion_table", "write_motion_table"]
+
+DUV_COLUMNS = ("tl_x", "tl_y", "tr_x", "tr_y", "br_x", "br_y", "bl_x", "bl_y")
+CONVENTION = "endomotion-duv-xy-v1"
+_META_PREFIX = "endomotion."
+
+
+@dataclass
+class MotionTable:
+    """Motions of frame pairs, column-wise.
+
+    Attributes:
+        video: ``(N,)`` video ids (str).
+        frame: ``(N,)`` int64 index of frame ``t``.
+        step: ``(N,)`` int64 ``dn``.
+        duv: ``(N, 4, 2)`` float32 in pixels at ``resolution``.
+        valid: ``(N,)`` bool.
+        metadata: str -> str (producer, estimator, resolution, convention, ...).
+    """
+
+    video: np.ndarray
+    frame: np.ndarray
+    step: np.ndarray
+    duv: np.ndarray
+    valid: np.ndarray
+    metadata: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = len(self.frame)
+        self.video = np.asarray(self.video, dtype=object)
+        self.frame = np.asarray(self.frame, dtype=np.int64)
+        self.step = np.broadcast_to(np.asarray(self.step, dtype=np.int64), (n,)).copy()
+        self.duv = np.asarray(self.duv, dtype=np.float32).reshape(n, 4, 2)
+        self.valid = (np.ones(n, dtype=bool) if self.valid is None
+                      else np.broadcast_to(np.asarray(self.valid, dtype=bool), (n,)).copy())
+        if not (len(self.video) == n == len(self.duv)):
+            raise MotionTableError(f"motion table columns differ in length: video {len(self.video)}, frame {n}, duv {len(self.duv)}")
+        self.metadata.setdefault("resolution", f"{WORK_SIZE[0]}x{WORK_SIZE[1]}")
+        self.metadata.setdefault("convention", CONVENTION)
+
+    def __len__(self) -> int:
+        return len(self.frame)
+
+    @property
+    def resolution(self) -> tuple[int, int]:
+        h, w = self.metadata["resolution"].split("x")
+        return int(h), int(w)
+
+    def select(self, mask: np.ndarray) -> "MotionTable":
+        """Rows where ``mask`` (bool ``(N,)`` or integer indices) holds."""
+        return MotionTable(self.video[mask], self.frame[mask], self.step[mask], self.duv[mask], self.valid[mask],
+                           dict(self.metadata))
+
+    def videos(self) -> list[str]:
+        """Video ids in order of first appearance."""
+        _, idx = np.unique(self.video.astype(str), return_index=True)
+        return [str(self.video[i]) for i in sorted(idx)]
+
+    def for_video(self, video: str) -> "MotionTable":
+        return self.select(self.video.astype(str) == video)
+
+    def lookup(self, video: str, frames: np.ndarray, step: int) -> np.ndarray:
+        """Row indices of ``(video, frames[i], step)``; ``-1`` where absent. ``frames`` any int shape."""
+        frames = np.asarray(frames, dtype=np.int64)
+        rows = np.flatnonzero((self.video.astype(str) == video) & (self.step == step))
+        if rows.size == 0:
+            return np.full(frames.shape, -1, dtype=np.int64)
+        order = np.argsort(self.frame[rows], kind="stable")
+        sorted_frames = self.frame[rows][order]
+        pos = np.searchsorted(sorted_frames, frames)
+        pos_c = np.clip(pos, 0, len(sorted_frames) - 1)
+        hit = sorted_frames[pos_c] == frames
+        return np.where(hit, rows[order][pos_c], -1)
+
+    @staticmethod
+    def concat(tables: list["MotionTable"]) -> "MotionTable":
+        if not tables:
+            raise MotionTableError("no motion tables to concatenate")
+        res = {t.metadata.get("resolution") for t in tables}
+        if len(res) > 1:
+            raise MotionTableError(f"motion tables at different resolutions: {sorted(res)}")
+        return MotionTable(
+            np.concatenate([t.video for t in tables]), np.concatenate([t.frame for t in tables]),
+            np.concatenate([t.step for t in tables]), np.concatenate([t.duv for t in tables]),
+            np.concatenate([t.valid for t in tables]), dict(tables[0].metadata),
+        )
+
+    def to_arrow(self) -> pa.Table:
+        flat = self.duv.reshape(-1, 8)
+        cols = {
+            "video": pa.array(self.video.astype(str), type=pa.string()),
+            "frame": pa.array(self.frame, type=pa.int64()),
+            "step": pa.array(self.step, type=pa.int64()),
+        }
+        for j, name in enumerate(DUV_COLUMNS):
+            cols[name] = pa.array(flat[:, j], type=pa.float32())
+        cols["valid"] = pa.array(self.valid, type=pa.bool_())
+        meta = {f"{_META_PREFIX}{k}": str(v) for k, v in self.metadata.items()}
+        meta.setdefault(f"{_META_PREFIX}library_version", __version__)
+        return pa.table(cols).replace_schema_metadata(meta)
+
+    @classmethod
+    def from_arrow(cls, table: pa.Table, *, source: str = "motion table") -> "MotionTable":
+        names = set(table.column_names)
+        missing = [c for c in ("video", "frame", "step", *DUV_COLUMNS) if c not in names]
+        if missing:
+            raise MotionTableError(f"{source}: missing column(s) {', '.join(missing)} "
+                                   f"(expected video, frame, step, {', '.join(DUV_COLUMNS)}[, valid])")
+        try:
+            video = np.asarray(table.column("video").cast(pa.string()).to_pylist(), dtype=object)
+            frame = table.column("frame").to_numpy().astype(np.int64)
+            step = table.column("step").to_numpy().astype(np.int64)
+            duv = np.stack([table.column(c).to_numpy(zero_copy_only=False).astype(np.float32) for c in DUV_COLUMNS],
+                           axis=1).reshape(-1, 4, 2)
+            valid = (table.column("valid").to_numpy(zero_copy_only=False).astype(bool) if "valid" in names
+                     else np.ones(len(frame), dtype=bool))
+        except (pa.ArrowInvalid, pa.ArrowTypeError, ValueError, TypeError) as e:
+            raise MotionTableError(f"{source}: wrong column types ({e})") from None
+        if any(v is None for v in video):
+            raise MotionTableError(f"{source}: empty video id")
+        bad = ~np.isfinite(duv).all(axis=(1, 2)) & valid
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise MotionTableError(f"{source}: non-finite duv in a row marked valid "
+                                   f"(video {video[i]}, frame {frame[i]}); mark failures with valid=False")
+        if (step <= 0).any():
+            raise MotionTableError(f"{source}: step must be positive")
+        raw = table.schema.metadata or {}
+        meta = {k.decode()[len(_META_PREFIX):]: v.decode() for k, v in raw.items() if k.decode().startswith(_META_PREFIX)}
+        if meta.get("convention", CONVENTION) != CONVENTION:
+            raise MotionTableError(f"{source}: convention {meta['convention']!r} is not {CONVENTION!r}")
+        return cls(video, frame, step, duv, valid, meta)
+
+
+def write_motion_table(path: str | os.PathLike, table: MotionTable) -> None:
+    """Write ``table`` to Parquet at ``path`` atomically."""
+    with atomic_path(path) as tmp:
+        pq.write_table(table.to_arrow(), tmp, compression="zstd")
+
+
+def read_motion_table(path: str | os.PathLike) -> MotionTable:
+    """Read and validate a motion table.
+
+    Raises:
+        MotionTableError: missing file, not Parquet, wrong columns, non-finite valid rows, wrong convention.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise MotionTableError(f"{p}: no such motion table")
+    try:
+        table = pq.read_table(p)
+    except (pa.ArrowInvalid, OSError) as e:
+        raise MotionTableError(f"{p}: not a Parquet motion table ({str(e).splitlines()[0]})") from None
+    return MotionTable.from_arrow(table, source=str(p))

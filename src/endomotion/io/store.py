@@ -1,0 +1,309 @@
+"""The frame store: a compact random-access database of 240x320 RGB frames.
+
+Layout of a database directory::
+
+    DB/
+      manifest.json          videos (id, source, fps, frame count, circle, crop, split), sizes, split seed
+      frames/<video>.jpgs    one file per video: JPEG frames back to back, then an offset index (below)
+      truth.parquet          optional ground-truth motion table (synthetic videos)
+      labels.parquet         optional per-video labels (AutoLaparo motion labels)
+
+Frame file (``.jpgs``), little-endian::
+
+    b"EMJPGS01" | jpeg_0 | jpeg_1 | ... | jpeg_{n-1} | offsets uint64[n + 1] | n uint64 | h uint32 | w uint32 | b"EMJPGIDX"
+
+``offsets[i]:offsets[i+1]`` are the bytes of frame ``i``. Files are written to a temporary name and renamed
+when complete, so a frame file either exists whole or not at all. JPEG at quality 90 with 4:2:0 chroma
+gives ~20 KB per frame and ~40 dB PSNR on laparoscopic crops, and decodes in ~0.4 ms (libjpeg-turbo).
+"""
+
+from __future__ import annotations
+
+import json
+import mmap
+import os
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .. import WORK_SIZE
+from ..errors import StoreError
+from .atomic import atomic_path, atomic_write_json
+
+__all__ = ["FrameWriter", "FrameReader", "FrameStore", "VideoEntry", "encode_jpeg", "decode_jpeg", "MANIFEST", "STORE_VERSION"]
+
+MAGIC_HEAD = b"EMJPGS01"
+MAGIC_TAIL = b"EMJPGIDX"
+_FOOTER = struct.Struct("<QII8s")
+MANIFEST = "manifest.json"
+STORE_VERSION = 1
+DEFAULT_QUALITY = 90
+
+
+def encode_jpeg(frame_rgb: np.ndarray, quality: int = DEFAULT_QUALITY) -> bytes:
+    """JPEG bytes of a uint8 RGB ``(H, W, 3)`` frame (4:2:0 chroma)."""
+    if frame_rgb.dtype != np.uint8 or frame_rgb.ndim != 3 or frame_rgb.shape[2] != 3:
+        raise ValueError(f"frame must be uint8 (H, W, 3), got {frame_rgb.dtype} {frame_rgb.shape}")
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(frame_rgb, cv2.COLOR_RGB2BGR),
+                           [cv2.IMWRITE_JPEG_QUALITY, int(quality),
+                            cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420])
+    if not ok:
+        raise StoreError("JPEG encoding failed")
+    return buf.tobytes()
+
+
+def decode_jpeg(data: bytes | memoryview | np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """Decode JPEG bytes to uint8 RGB ``(H, W, 3)`` (into ``out`` if given)."""
+    bgr = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise StoreError("corrupt JPEG frame in store")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB, dst=out)
+
+
+class FrameWriter:
+    """Write the frames of one video to a ``.jpgs`` file, atomically.
+
+    Example:
+        >>> with FrameWriter(db / "frames" / "video01.jpgs") as w:   # doctest: +SKIP
+        ...     for f in frames: w.append(f)
+    """
+
+    def __init__(self, path: str | os.PathLike, *, quality: int = DEFAULT_QUALITY):
+        self.path = Path(path)
+        self.quality = quality
+        self._ctx = atomic_path(self.path)
+        self._fh = None
+        self._offsets: list[int] = []
+        self._hw: tuple[int, int] | None = None
+
+    def __enter__(self) -> "FrameWriter":
+        tmp = self._ctx.__enter__()
+        self._fh = open(tmp, "wb")
+        self._fh.write(MAGIC_HEAD)
+        self._offsets = [len(MAGIC_HEAD)]
+        return self
+
+    def append(self, frame_rgb: np.ndarray) -> None:
+        if self._hw is None:
+            self._hw = frame_rgb.shape[:2]
+        elif frame_rgb.shape[:2] != self._hw:
+            raise ValueError(f"frame size changed from {self._hw} to {frame_rgb.shape[:2]}")
+        self.append_encoded(encode_jpeg(frame_rgb, self.quality))
+
+    def append_encoded(self, jpeg: bytes) -> None:
+        self._fh.write(jpeg)
+        self._offsets.append(self._offsets[-1] + len(jpeg))
+
+    def __len__(self) -> int:
+        return len(self._offsets) - 1
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        try:
+            if exc_type is None:
+                if len(self) == 0:
+                    raise StoreError(f"{self.path}: no frames to store")
+                if self._hw is None:
+                    self._hw = decode_jpeg(self._frame_bytes_from_disk(0)).shape[:2]
+                self._fh.write(np.asarray(self._offsets, dtype="<u8").tobytes())
+                self._fh.write(_FOOTER.pack(len(self), self._hw[0], self._hw[1], MAGIC_TAIL))
+                self._fh.flush()
+                os.fsync(self._fh.fileno())
+        except BaseException as e:
+            self._fh.close()
+            self._ctx.__exit__(type(e), e, e.__traceback__)
+            raise
+        self._fh.close()
+        self._ctx.__exit__(exc_type, exc, tb)
+
+    def _frame_bytes_from_disk(self, i: int) -> bytes:
+        self._fh.flush()
+        with open(self._fh.name, "rb") as f:
+            f.seek(self._offsets[i])
+            return f.read(self._offsets[i + 1] - self._offsets[i])
+
+
+class FrameReader:
+    """Random access to the frames of one ``.jpgs`` file (memory-mapped; safe to open in each worker)."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        try:
+            self._file = open(self.path, "rb")
+        except OSError as e:
+            raise StoreError(f"{self.path}: cannot open frame file ({e.strerror})") from None
+        try:
+            size = os.fstat(self._file.fileno()).st_size
+            if size < len(MAGIC_HEAD) + _FOOTER.size + 16:
+                raise StoreError(f"{self.path}: truncated frame file")
+            self._mm = mmap.mmap(self._file.fileno(), 0, access=mmap.ACCESS_READ)
+            n, h, w, tail = _FOOTER.unpack_from(self._mm, size - _FOOTER.size)
+            if self._mm[: len(MAGIC_HEAD)] != MAGIC_HEAD or tail != MAGIC_TAIL:
+                raise StoreError(f"{self.path}: not an endomotion frame file")
+            start = size - _FOOTER.size - 8 * (n + 1)
+            if start < len(MAGIC_HEAD):
+                raise StoreError(f"{self.path}: corrupt frame index")
+            self.offsets = np.frombuffer(self._mm, dtype="<u8", count=n + 1, offset=start).astype(np.int64)
+            if self.offsets[0] != len(MAGIC_HEAD) or self.offsets[-1] != start or np.any(np.diff(self.offsets) <= 0):
+                raise StoreError(f"{self.path}: corrupt frame index")
+        except BaseException:
+            self.close()
+            raise
+        self.num_frames = int(n)
+        self.size = (int(h), int(w))
+
+    def __len__(self) -> int:
+        return self.num_frames
+
+    def frame_bytes(self, i: int) -> memoryview:
+        return memoryview(self._mm)[self.offsets[i] : self.offsets[i + 1]]
+
+    def read(self, indices) -> np.ndarray:
+        """Frames at ``indices`` (ints, any order/repeats) as uint8 ``(T, H, W, 3)``.
+
+        Raises:
+            StoreError: an index is out of range.
+        """
+        idx = np.asarray(indices, dtype=np.int64).reshape(-1)
+        if idx.size and (idx.min() < 0 or idx.max() >= self.num_frames):
+            bad = int(idx[(idx < 0) | (idx >= self.num_frames)][0])
+            raise StoreError(f"{self.path.stem}: frame {bad} out of range (video has {self.num_frames} frames)")
+        out = np.empty((idx.size, *self.size, 3), dtype=np.uint8)
+        for k, i in enumerate(idx):
+            decode_jpeg(self.frame_bytes(int(i)), out=out[k])
+        return out
+
+    def close(self) -> None:
+        mm = getattr(self, "_mm", None)
+        if mm is not None:
+            try:
+                mm.close()
+            except BufferError:  # a view is still alive; the map is freed with it
+                pass
+        self._file.close()
+
+    def __getstate__(self):  # re-open after pickling into a DataLoader worker
+        return {"path": self.path}
+
+    def __setstate__(self, state):
+        self.__init__(state["path"])
+
+
+@dataclass
+class VideoEntry:
+    """One video of a database (a row of the manifest)."""
+
+    id: str
+    source: str
+    fps: float
+    frames: int
+    split: str = "train"
+    dataset: str = "generic"
+    source_size: tuple[int, int] | None = None
+    circle: dict | None = None
+    crop_box: dict | None = None
+    circle_source: str | None = None
+    extra: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        d = {k: getattr(self, k) for k in ("id", "source", "fps", "frames", "split", "dataset", "source_size",
+                                           "circle", "crop_box", "circle_source")}
+        d["source_size"] = list(self.source_size) if self.source_size else None
+        d.update({"extra": self.extra} if self.extra else {})
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "VideoEntry":
+        ss = d.get("source_size")
+        return cls(str(d["id"]), str(d.get("source", "")), float(d["fps"]), int(d["frames"]), str(d.get("split", "train")),
+                   str(d.get("dataset", "generic")), tuple(ss) if ss else None, d.get("circle"), d.get("crop_box"),
+                   d.get("circle_source"), dict(d.get("extra", {})))
+
+
+class FrameStore:
+    """A database of prepared videos: manifest plus one frame file per video.
+
+    Example:
+        >>> db = FrameStore("demo-run/db")                         # doctest: +SKIP
+        >>> clip = db.read("synth_000", [0, 5, 10])                  # uint8 (3, 240, 320, 3)
+        >>> [v.id for v in db.videos(split="test")]
+    """
+
+    def __init__(self, root: str | os.PathLike):
+        self.root = Path(root)
+        path = self.root / MANIFEST
+        if not self.root.is_dir():
+            raise StoreError(f"{self.root}: no such database (run `endomotion prepare` first)")
+        if not path.is_file():
+            raise StoreError(f"{self.root}: not a database (no {MANIFEST}; run `endomotion prepare`)")
+        try:
+            m = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise StoreError(f"{path}: corrupt manifest ({e})") from None
+        if m.get("version") != STORE_VERSION:
+            raise StoreError(f"{path}: unsupported database version {m.get('version')!r}")
+        self.manifest = m
+        self.size: tuple[int, int] = tuple(m.get("size", WORK_SIZE))
+        self.entries: dict[str, VideoEntry] = {}
+        for d in m.get("videos", []):
+            e = VideoEntry.from_dict(d)
+            self.entries[e.id] = e
+        self._readers: dict[str, FrameReader] = {}
+
+    # -- manifest --------------------------------------------------------------------------------
+    def videos(self, split: str | None = None) -> list[VideoEntry]:
+        """Entries in manifest order (optionally of one split: ``train``, ``val``, ``test``)."""
+        return [e for e in self.entries.values() if split is None or e.split == split]
+
+    def __contains__(self, video: str) -> bool:
+        return video in self.entries
+
+    def entry(self, video: str) -> VideoEntry:
+        try:
+            return self.entries[video]
+        except KeyError:
+            raise StoreError(f"{self.root}: no video {video!r} in the database") from None
+
+    def frame_path(self, video: str) -> Path:
+        return self.root / "frames" / f"{video}.jpgs"
+
+    def num_frames(self, video: str) -> int:
+        return self.entry(video).frames
+
+    # -- frames ----------------------------------------------------------------------------------
+    def reader(self, video: str) -> FrameReader:
+        r = self._readers.get(video)
+        if r is None:
+            self.entry(video)
+            path = self.frame_path(video)
+            if not path.is_file():
+                raise StoreError(f"{self.root}: frames of {video!r} are missing ({path.name}); rerun `endomotion prepare`")
+            r = FrameReader(path)
+            if r.num_frames != self.entries[video].frames:
+                raise StoreError(f"{path}: has {r.num_frames} frames, manifest says {self.entries[video].frames}")
+            self._readers[video] = r
+        return r
+
+    def read(self, video: str, indices) -> np.ndarray:
+        """uint8 RGB frames ``(T, H, W, 3)`` of ``video`` at source-frame ``indices``."""
+        return self.reader(video).read(indices)
+
+    def close(self) -> None:
+        for r in self._readers.values():
+            r.close()
+        self._readers.clear()
+
+    def __getstate__(self):
+        return {"root": self.root}
+
+    def __setstate__(self, state):
+        self.__init__(state["root"])
+
+    # -- writing ---------------------------------------------------------------------------------
+    @staticmethod
+    def write_manifest(root: str | os.PathLike, entries: list[VideoEntry], *, size=WORK_SIZE, **info) -> None:
+        """Write ``root/manifest.json`` atomically."""
+        atomic_write_json(Path(root) / MANIFEST, {"version": STORE_VERSION, "size": list(size), **info,
+                                                 "videos": [e.to_dict() for e in entries]})

@@ -1,0 +1,319 @@
+"""Video decoding and encoding with PyAV. The only place (with the frame store) where uint8 ``(H, W, 3)`` lives.
+
+Any container/codec FFmpeg reads works (mp4, avi, mkv, mpg, ...). Missing, empty, corrupt, truncated and
+non-video files raise :class:`~endomotion.errors.VideoError` with a one-line message.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from fractions import Fraction
+from pathlib import Path
+
+import av
+import numpy as np
+
+from ..errors import VideoError
+from .atomic import atomic_path
+
+__all__ = ["VideoInfo", "probe", "iter_frames", "iter_cropped_frames", "sample_frames", "read_frames", "VideoWriter", "write_video", "VIDEO_SUFFIXES"]
+
+VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mpg", ".mpeg", ".mov", ".m4v", ".webm", ".wmv", ".ts")
+
+av.logging.set_level(av.logging.PANIC)  # FFmpeg's own chatter would print for every damaged packet
+
+
+@dataclass(frozen=True)
+class VideoInfo:
+    """What a video is: path, ``(height, width)``, frame rate and frame count."""
+
+    path: str
+    height: int
+    width: int
+    fps: float
+    frame_count: int
+    codec: str
+
+    @property
+    def size(self) -> tuple[int, int]:
+        return (self.height, self.width)
+
+
+def _open(path: str | os.PathLike) -> av.container.InputContainer:
+    p = Path(path)
+    if not p.exists():
+        raise VideoError(f"{p}: no such file")
+    if p.is_dir():
+        raise VideoError(f"{p}: is a directory, not a video")
+    if p.stat().st_size == 0:
+        raise VideoError(f"{p}: empty file")
+    try:
+        container = av.open(str(p), mode="r")
+    except (av.FFmpegError, UnicodeDecodeError, ValueError) as e:
+        raise VideoError(f"{p}: not a readable video ({_reason(e)})") from None
+    if not container.streams.video:
+        container.close()
+        raise VideoError(f"{p}: has no video stream")
+    return container
+
+
+def _reason(e: BaseException) -> str:
+    msg = getattr(e, "strerror", None) or str(e) or type(e).__name__
+    return msg.splitlines()[0][:200]
+
+
+def probe(path: str | os.PathLike, *, count: bool = False) -> VideoInfo:
+    """Read a video's header.
+
+    Args:
+        path: video file.
+        count: decode the whole stream to count frames exactly (else the container's count, or
+            duration x fps where the container has none).
+
+    Raises:
+        VideoError: missing, empty, not a video, or no decodable frame.
+    """
+    with _open(path) as c:
+        s = c.streams.video[0]
+        cc = s.codec_context
+        rate = s.average_rate or s.guessed_rate or Fraction(25)
+        fps = float(rate)
+        n = int(s.frames or 0)
+        if n <= 0 and s.duration is not None and s.time_base is not None:
+            n = int(round(float(s.duration * s.time_base) * fps))
+        elif n <= 0 and c.duration:
+            n = int(round(c.duration / av.time_base * fps))
+        h, w = int(cc.height), int(cc.width)
+        codec = cc.name
+    if count or n <= 0 or h <= 0 or w <= 0:
+        n = 0
+        for frame in iter_frames(path):
+            h, w = frame.shape[:2]
+            n += 1
+        if n == 0:
+            raise VideoError(f"{path}: no decodable video frame")
+    return VideoInfo(str(path), h, w, fps, n, codec)
+
+
+def iter_frames(
+    path: str | os.PathLike,
+    *,
+    size: tuple[int, int] | None = None,
+    start: int = 0,
+    stop: int | None = None,
+    threads: bool = True,
+    strict: bool = False,
+) -> Iterator[np.ndarray]:
+    """Decode frames ``start <= i < stop`` as uint8 RGB ``(H, W, 3)``.
+
+    Args:
+        size: ``(H, W)`` to resize to inside FFmpeg (swscale) while converting, before any copy.
+        start, stop: frame index range (in decode order from the start of the stream).
+        threads: let FFmpeg decode with frame/slice threads.
+        strict: raise on a damaged packet instead of ending the stream there (truncated files end early).
+
+    Raises:
+        VideoError: the file cannot be opened, or (``strict``) decoding fails mid-way.
+    """
+    container = _open(path)
+    try:
+        stream = container.streams.video[0]
+        if threads:
+            stream.thread_type = "AUTO"
+        kw = {"format": "rgb24"}
+        if size is not None:
+            kw.update(height=int(size[0]), width=int(size[1]))
+        i = 0
+        try:
+            for frame in container.decode(stream):
+                if stop is not None and i >= stop:
+                    break
+                if i >= start:
+                    yield frame.to_ndarray(**kw)
+                i += 1
+        except (av.FFmpegError, OSError) as e:
+            if strict or i == 0:
+                raise VideoError(f"{path}: decoding failed at frame {i} ({_reason(e)})") from None
+    finally:
+        container.close()
+
+
+def iter_cropped_frames(path: str | os.PathLike, box, *, threads: bool = True) -> Iterator[np.ndarray]:
+    """Decode every frame, crop ``box`` and resize it to ``box.out_size``, as early as possible.
+
+    For ``yuv420p`` streams (nearly all H.264/HEVC surgery videos) the crop and resize happen on the Y, U, V
+    planes before colour conversion, so only the small output is converted to RGB; other pixel formats go
+    through a full-frame RGB conversion first.
+
+    Args:
+        box: an object with ``x0, y0, w, h`` (source pixels) and ``out_size`` ``(H, W)``, e.g.
+            :class:`endomotion.fov.crop.CropBox`.
+
+    Yields:
+        uint8 RGB ``(out_h, out_w, 3)``.
+    """
+    import cv2
+
+    oh, ow = int(box.out_size[0]), int(box.out_size[1])
+    x0, y0, w, h = int(box.x0), int(box.y0), int(box.w), int(box.h)
+    interp = cv2.INTER_AREA if (h > oh and w > ow) else cv2.INTER_LINEAR
+    container = _open(path)
+    try:
+        stream = container.streams.video[0]
+        if threads:
+            stream.thread_type = "AUTO"
+        i = 0
+        yuv = (oh % 2 == 0 and ow % 2 == 0)
+        try:
+            for frame in container.decode(stream):
+                if yuv and frame.format.name in ("yuv420p", "yuvj420p") and frame.height % 2 == 0 and frame.width % 2 == 0:
+                    fh, fw = frame.height, frame.width
+                    a = frame.to_ndarray()  # (3/2 H, W): Y, then U and V planes at half resolution
+                    Y = a[:fh]
+                    U = a[fh : fh + fh // 4].reshape(fh // 2, fw // 2)
+                    V = a[fh + fh // 4 :].reshape(fh // 2, fw // 2)
+                    cx0, cy0, cx1, cy1 = x0 // 2, y0 // 2, (x0 + w + 1) // 2, (y0 + h + 1) // 2
+                    out = np.empty((oh * 3 // 2, ow), dtype=np.uint8)
+                    cv2.resize(Y[y0 : y0 + h, x0 : x0 + w], (ow, oh), dst=out[:oh], interpolation=interp)
+                    q = oh * ow // 4
+                    flat = out[oh:].reshape(-1)
+                    flat[:q] = cv2.resize(U[cy0:cy1, cx0:cx1], (ow // 2, oh // 2), interpolation=interp).reshape(-1)
+                    flat[q:] = cv2.resize(V[cy0:cy1, cx0:cx1], (ow // 2, oh // 2), interpolation=interp).reshape(-1)
+                    code = cv2.COLOR_YUV2RGB_I420
+                    yield cv2.cvtColor(out, code)
+                else:
+                    rgb = frame.to_ndarray(format="rgb24")
+                    yield cv2.resize(rgb[y0 : y0 + h, x0 : x0 + w], (ow, oh), interpolation=interp)
+                i += 1
+        except (av.FFmpegError, OSError) as e:
+            if i == 0:
+                raise VideoError(f"{path}: decoding failed at frame {i} ({_reason(e)})") from None
+    finally:
+        container.close()
+
+
+def sample_frames(path: str | os.PathLike, count: int, *, min_keyframes: int = 8) -> tuple[list[int], list[np.ndarray]]:
+    """Up to ``count`` frames spread over the video, cheaply: keyframes only (no inter-frame decoding).
+
+    Where the video has fewer than ``min_keyframes`` keyframes (short clips), the first frames are decoded
+    sequentially instead (every ``stride``-th of the first ``count * stride`` frames).
+
+    Returns:
+        ``(indices, frames)``: source frame indices (estimated from timestamps for keyframes) and uint8 RGB frames.
+    """
+    with _open(path) as c:
+        s = c.streams.video[0]
+        s.codec_context.skip_frame = "NONKEY"
+        fps = float(s.average_rate or s.guessed_rate or 25)
+        tb = float(s.time_base) if s.time_base else 1.0 / fps
+        start = s.start_time or 0
+        keys: list[tuple[int, object]] = []
+        try:
+            for frame in c.decode(s):
+                idx = int(round(((frame.pts or 0) - start) * tb * fps))
+                keys.append((idx, frame))
+        except (av.FFmpegError, OSError):
+            pass
+        if len(keys) >= min_keyframes:
+            pick = np.unique(np.linspace(0, len(keys) - 1, min(count, len(keys))).round().astype(int))
+            return [keys[i][0] for i in pick], [keys[i][1].to_ndarray(format="rgb24") for i in pick]
+    stride = 4
+    idx, frames = [], []
+    for i, f in enumerate(iter_frames(path, stop=count * stride)):
+        if i % stride == 0:
+            idx.append(i)
+            frames.append(f)
+    if not frames:
+        raise VideoError(f"{path}: no decodable video frame")
+    return idx, frames
+
+
+def read_frames(path: str | os.PathLike, indices: Iterable[int], *, size: tuple[int, int] | None = None) -> np.ndarray:
+    """Decode the given frame indices (sequential decode; meant for a few frames or sorted indices).
+
+    Returns:
+        uint8 ``(T, H, W, 3)`` in the order of ``indices``.
+
+    Raises:
+        VideoError: an index is beyond the end of the video.
+    """
+    want = [int(i) for i in indices]
+    if not want:
+        raise ValueError("no frame indices given")
+    if min(want) < 0:
+        raise VideoError(f"{path}: negative frame index {min(want)}")
+    need = set(want)
+    got: dict[int, np.ndarray] = {}
+    for i, frame in enumerate(iter_frames(path, size=size, stop=max(want) + 1)):
+        if i in need:
+            got[i] = frame
+    missing = sorted(need - got.keys())
+    if missing:
+        raise VideoError(f"{path}: frame {missing[0]} is beyond the end of the video ({len(got) and max(got) + 1} frames)")
+    return np.stack([got[i] for i in want])
+
+
+class VideoWriter:
+    """Encode uint8 RGB frames ``(H, W, 3)`` to a video file, atomically (temp file, rename on close).
+
+    Example:
+        >>> with VideoWriter("out.mp4", fps=25) as w:   # doctest: +SKIP
+        ...     w.write(frame)
+    """
+
+    def __init__(self, path: str | os.PathLike, fps: float = 25.0, *, codec: str = "libx264", crf: int = 18,
+                 pix_fmt: str = "yuv420p"):
+        self.path = Path(path)
+        self.fps = fps
+        self.codec = codec
+        self.options = {"crf": str(crf), "preset": "veryfast"} if codec == "libx264" else {}
+        self.pix_fmt = pix_fmt
+        self._ctx = atomic_path(self.path)
+        self._tmp: Path | None = None
+        self._container = None
+        self._stream = None
+        self.frames_written = 0
+
+    def __enter__(self) -> "VideoWriter":
+        self._tmp = self._ctx.__enter__()
+        return self
+
+    def write(self, frame: np.ndarray) -> None:
+        if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
+            raise ValueError(f"frame must be uint8 (H, W, 3), got {frame.dtype} {frame.shape}")
+        if self._container is None:
+            self._container = av.open(str(self._tmp), mode="w", format=_format_for(self.path))
+            rate = Fraction(self.fps).limit_denominator(1001)
+            self._stream = self._container.add_stream(self.codec, rate=rate, options=self.options)
+            self._stream.height, self._stream.width = frame.shape[:2]
+            self._stream.pix_fmt = self.pix_fmt
+        vf = av.VideoFrame.from_ndarray(np.ascontiguousarray(frame), format="rgb24")
+        for packet in self._stream.encode(vf):
+            self._container.mux(packet)
+        self.frames_written += 1
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        try:
+            if self._container is not None:
+                if exc_type is None:
+                    for packet in self._stream.encode():
+                        self._container.mux(packet)
+                self._container.close()
+            elif exc_type is None:
+                raise VideoError(f"{self.path}: no frames to write")
+        finally:
+            self._ctx.__exit__(exc_type, exc, tb)
+
+
+def _format_for(path: Path) -> str | None:
+    return {".mp4": "mp4", ".m4v": "mp4", ".mkv": "matroska", ".avi": "avi", ".mov": "mov"}.get(path.suffix.lower())
+
+
+def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: float = 25.0, **kw) -> int:
+    """Write all ``frames`` (uint8 ``(H, W, 3)``) to ``path`` atomically. Returns the number written."""
+    with VideoWriter(path, fps, **kw) as w:
+        for f in frames:
+            w.write(f)
+    return w.frames_written

@@ -1,0 +1,83 @@
+"""Motion table schema, round trip and bad input."""
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from endomotion.errors import MotionTableError
+from endomotion.io.motion_table import DUV_COLUMNS, MotionTable, read_motion_table, write_motion_table
+
+
+def table(n=6):
+    rng = np.random.default_rng(0)
+    return MotionTable(["a"] * 3 + ["b"] * (n - 3), np.arange(n), 5, rng.normal(size=(n, 4, 2)), None,
+                       {"producer": "test", "estimator": "truth"})
+
+
+class TestMotionTable:
+    def test_round_trip(self, tmp_path):
+        t = table()
+        write_motion_table(tmp_path / "m.parquet", t)
+        r = read_motion_table(tmp_path / "m.parquet")
+        assert r.videos() == ["a", "b"] and len(r) == 6
+        np.testing.assert_array_equal(r.duv, t.duv.astype(np.float32))
+        assert r.metadata["estimator"] == "truth" and r.resolution == (240, 320)
+        schema = pq.read_schema(tmp_path / "m.parquet")
+        assert schema.names == ["video", "frame", "step", *DUV_COLUMNS, "valid"]
+        assert schema.field("tl_x").type == pa.float32()
+
+    def test_column_order_is_tl_tr_br_bl_xy(self, tmp_path):
+        duv = np.arange(8, dtype=np.float32).reshape(1, 4, 2)
+        write_motion_table(tmp_path / "m.parquet", MotionTable(["v"], [0], 5, duv, None))
+        row = pq.read_table(tmp_path / "m.parquet").to_pylist()[0]
+        assert [row[c] for c in DUV_COLUMNS] == list(range(8))
+        assert row["tr_x"] == 2 and row["bl_y"] == 7
+
+    def test_lookup(self):
+        t = table()
+        assert t.lookup("b", np.array([4, 3, 9]), 5).tolist() == [4, 3, -1]
+        assert t.lookup("zzz", np.array([0]), 5).tolist() == [-1]
+
+    def test_invalid_rows_may_be_nan(self, tmp_path):
+        duv = np.full((2, 4, 2), np.nan, dtype=np.float32); duv[0] = 0
+        write_motion_table(tmp_path / "m.parquet", MotionTable(["v", "v"], [0, 1], 5, duv, [True, False]))
+        r = read_motion_table(tmp_path / "m.parquet")
+        assert r.valid.tolist() == [True, False]
+
+
+class TestBadInput:
+    def test_missing_file(self, tmp_path):
+        with pytest.raises(MotionTableError, match="no such"):
+            read_motion_table(tmp_path / "x.parquet")
+
+    def test_not_parquet(self, tmp_path):
+        (tmp_path / "x.parquet").write_text("a,b\n1,2\n")
+        with pytest.raises(MotionTableError, match="not a Parquet"):
+            read_motion_table(tmp_path / "x.parquet")
+
+    def test_wrong_columns(self, tmp_path):
+        pq.write_table(pa.table({"video": ["a"], "frame": [0], "dx": [1.0]}), tmp_path / "x.parquet")
+        with pytest.raises(MotionTableError, match="missing column"):
+            read_motion_table(tmp_path / "x.parquet")
+
+    def test_nan_in_valid_row(self, tmp_path):
+        t = table(); t.duv[2, 1, 0] = np.nan
+        write_motion_table(tmp_path / "x.parquet", t)
+        with pytest.raises(MotionTableError, match="non-finite"):
+            read_motion_table(tmp_path / "x.parquet")
+
+    def test_failed_write_keeps_old_file(self, tmp_path, monkeypatch):
+        p = tmp_path / "m.parquet"
+        write_motion_table(p, table())
+        before = p.read_bytes()
+
+        def dies_half_way(tbl, where, **kw):
+            open(where, "wb").write(b"PAR1 half")
+            raise OSError("disk full")
+
+        monkeypatch.setattr(pq, "write_table", dies_half_way)
+        with pytest.raises(OSError):
+            write_motion_table(p, table(8))
+        assert p.read_bytes() == before
+        assert sorted(x.name for x in tmp_path.iterdir()) == ["m.parquet"]

@@ -1,0 +1,97 @@
+"""Frame store: round trip, quality and size targets, random access, corruption, manifest."""
+
+import numpy as np
+import pytest
+
+from endomotion.errors import StoreError
+from endomotion.io.store import FrameReader, FrameStore, FrameWriter, VideoEntry
+
+
+def psnr(a, b):
+    return 10 * np.log10(255.0**2 / np.mean((a.astype(np.float64) - b) ** 2))
+
+
+class TestFrameFile:
+    def test_round_trip_and_targets(self, tmp_path, endo_crops):
+        p = tmp_path / "frames" / "v.jpgs"
+        with FrameWriter(p) as w:
+            for f in endo_crops:
+                w.append(f)
+        r = FrameReader(p)
+        assert len(r) == 20 and r.size == (240, 320)
+        got = r.read(range(20))
+        assert got.shape == endo_crops.shape and got.dtype == np.uint8
+        assert min(psnr(g, f) for g, f in zip(got, endo_crops)) >= 38.0
+        assert p.stat().st_size / 20 <= 30 * 1024
+        order = r.read([7, 2, 7])
+        assert np.array_equal(order[0], got[7]) and np.array_equal(order[1], got[2])
+
+    def test_out_of_range(self, tmp_path, endo_crops):
+        p = tmp_path / "v.jpgs"
+        with FrameWriter(p) as w:
+            w.append(endo_crops[0])
+        with pytest.raises(StoreError, match="out of range"):
+            FrameReader(p).read([1])
+
+    def test_not_half_written(self, tmp_path, endo_crops):
+        p = tmp_path / "v.jpgs"
+        with pytest.raises(RuntimeError):
+            with FrameWriter(p) as w:
+                w.append(endo_crops[0])
+                raise RuntimeError("killed")
+        assert not p.exists() and list(tmp_path.iterdir()) == []
+
+    @pytest.mark.parametrize("damage", ["truncate", "garbage", "empty"])
+    def test_corrupt_file(self, tmp_path, endo_crops, damage):
+        p = tmp_path / "v.jpgs"
+        with FrameWriter(p) as w:
+            for f in endo_crops[:3]:
+                w.append(f)
+        data = p.read_bytes()
+        p.write_bytes({"truncate": data[:-10], "garbage": b"x" * len(data), "empty": b""}[damage])
+        with pytest.raises(StoreError):
+            FrameReader(p)
+
+    def test_pickles_for_workers(self, tmp_path, endo_crops):
+        import pickle
+        p = tmp_path / "v.jpgs"
+        with FrameWriter(p) as w:
+            w.append(endo_crops[0])
+        r2 = pickle.loads(pickle.dumps(FrameReader(p)))
+        assert r2.read([0]).shape == (1, 240, 320, 3)
+
+
+class TestFrameStore:
+    def test_manifest_and_read(self, tmp_path, endo_crops):
+        with FrameWriter(tmp_path / "frames" / "a.jpgs") as w:
+            for f in endo_crops[:5]:
+                w.append(f)
+        FrameStore.write_manifest(tmp_path, [VideoEntry("a", "a.mp4", 25.0, 5, "test")])
+        db = FrameStore(tmp_path)
+        assert [e.id for e in db.videos("test")] == ["a"] and db.videos("train") == []
+        assert db.read("a", [0, 4]).shape == (2, 240, 320, 3)
+        with pytest.raises(StoreError, match="no video"):
+            db.read("b", [0])
+
+    def test_missing_db(self, tmp_path):
+        with pytest.raises(StoreError, match="no such database"):
+            FrameStore(tmp_path / "nope")
+        with pytest.raises(StoreError, match="not a database"):
+            FrameStore(tmp_path)
+
+    def test_missing_frames_file(self, tmp_path):
+        FrameStore.write_manifest(tmp_path, [VideoEntry("a", "a.mp4", 25.0, 5)])
+        with pytest.raises(StoreError, match="missing"):
+            FrameStore(tmp_path).read("a", [0])
+
+    def test_frame_count_mismatch(self, tmp_path, endo_crops):
+        with FrameWriter(tmp_path / "frames" / "a.jpgs") as w:
+            w.append(endo_crops[0])
+        FrameStore.write_manifest(tmp_path, [VideoEntry("a", "a.mp4", 25.0, 9)])
+        with pytest.raises(StoreError, match="manifest says 9"):
+            FrameStore(tmp_path).read("a", [0])
+
+    def test_corrupt_manifest(self, tmp_path):
+        (tmp_path / "manifest.json").write_text("{not json")
+        with pytest.raises(StoreError, match="corrupt manifest"):
+            FrameStore(tmp_path)
