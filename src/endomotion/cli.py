@@ -108,6 +108,46 @@ def cmd_info(args) -> int:
     return 0
 
 
+def cmd_estimate(args) -> int:
+    from .estimation.offline import EstimateConfig, estimate_db
+    from .estimation.registry import make_estimator
+
+    device = args.device or ("cuda" if _cuda() else "cpu")
+    est = make_estimator(args.estimator, weights=args.weights, device=device)
+    out = args.out or (args.db / f"motion_{args.estimator}_step{args.step}.parquet")
+    cfg = EstimateConfig(step=args.step, batch_size=args.batch_size, num_workers=args.workers, devices=args.devices,
+                         num_nodes=args.num_nodes, strategy=args.strategy, split=args.split,
+                         accelerator="gpu" if device.startswith("cuda") else "cpu")
+    table = estimate_db(args.db, est, out, cfg)
+    if table is not None:
+        valid = int(table.valid.sum())
+        print(f"wrote {out}: {len(table)} pairs of {len(table.videos())} videos, {valid} valid "
+              f"({100 * valid / max(1, len(table)):.1f} %), estimator {est.name}")
+    return 0
+
+
+def _cuda() -> bool:
+    import torch
+
+    return torch.cuda.is_available()
+
+
+def cmd_stats(args) -> int:
+    from .evaluation.stats import format_distribution, motion_distribution, plot_distribution
+    from .io.motion_table import read_motion_table
+
+    stats = motion_distribution(read_motion_table(args.motion), sigma=args.sigma)
+    print(format_distribution(stats))
+    if args.plot:
+        plot_distribution(stats, args.plot, title=Path(args.motion).name)
+        print(f"plot: {args.plot}")
+    if args.json:
+        from .io.atomic import atomic_write_json
+        atomic_write_json(args.json, {"sigma": stats.sigma, "n": stats.n, "counts": stats.counts,
+                                      "fractions": stats.fractions})
+    return 0
+
+
 def cmd_demo(args) -> int:
     from .demo import run_demo
 
@@ -163,6 +203,31 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("info", help="summarise a frame database", formatter_class=fmt)
     s.add_argument("db", type=Path)
     s.set_defaults(func=cmd_info)
+
+    s = sub.add_parser("estimate", help="estimate camera motion of every frame pair of a database -> motion table",
+                       formatter_class=fmt)
+    s.add_argument("db", type=Path)
+    s.add_argument("--estimator", choices=["deep", "sift", "magsac", "orb", "loftr"], default="deep")
+    s.add_argument("--weights", help="deep: estimator checkpoint or the authors' TorchScript file (default: shipped); "
+                                     "loftr: kornia LoFTR weights (required)")
+    s.add_argument("--step", type=_positive_int, default=5, help="frame step dn of the pairs (t, t+dn)")
+    s.add_argument("--out", type=Path, help="output Parquet (default: DB/motion_ESTIMATOR_stepN.parquet)")
+    s.add_argument("--split", choices=["train", "val", "test"], help="only videos of this split")
+    s.add_argument("--batch-size", type=_positive_int)
+    s.add_argument("--workers", type=int, help="DataLoader worker processes (features run in them)")
+    s.add_argument("--device", help="cpu, cuda, cuda:1 (default: cuda if available)")
+    s.add_argument("--devices", default="auto", help="devices per node (DDP when > 1)")
+    s.add_argument("--num-nodes", type=_positive_int, default=1)
+    s.add_argument("--strategy", default="auto", help="Lightning strategy: auto, ddp, ddp_spawn")
+    s.set_defaults(func=cmd_estimate)
+
+    s = sub.add_parser("stats", help="motion statistics of a motion table: sigma, class distribution, bar chart",
+                       formatter_class=fmt)
+    s.add_argument("motion", type=Path, help="motion table (Parquet)")
+    s.add_argument("--sigma", type=_positive_float, help="static threshold (default: std of the mean corner norm)")
+    s.add_argument("--plot", type=Path, help="bar chart PNG")
+    s.add_argument("--json", type=Path, help="write the distribution as JSON")
+    s.set_defaults(func=cmd_stats)
 
     s = sub.add_parser("demo", help="run the whole pipeline on the embedded default (synthetic data)", formatter_class=fmt)
     s.add_argument("--out", type=Path, default=Path("demo-run"), help="run folder")

@@ -1,5 +1,21 @@
 """Field of view: circle detection and the crop that ``prepare`` takes."""
 
 from .crop import Circle, CropBox, apply_crop, crop_box_for_circle, full_frame_box
+from .detect import FovConfig, VideoFov, combine_fits, detect_circle, detect_video, smooth_fits
+from .synthetic import random_circle, render_fov_frame
 
-__all__ = ["Circle", "CropBox", "apply_crop", "crop_box_for_circle", "full_frame_box"]
+__all__ = [
+    "Circle",
+    "CropBox",
+    "apply_crop",
+    "crop_box_for_circle",
+    "full_frame_box",
+    "FovConfig",
+    "VideoFov",
+    "combine_fits",
+    "detect_circle",
+    "detect_video",
+    "smooth_fits",
+    "random_circle",
+    "render_fov_frame",
+]

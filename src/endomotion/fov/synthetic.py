@@ -128,7 +128,8 @@ def render_fov_frame(
             drawn over the top-left of the image, across the rim.
         text: white burnt-in text in the border (corners and mid-height left/right).
         dark: tissue brightness x 0.3 (the border stays black with noise 0-15; overlays are unaffected).
-        full: no field of view: texture fills the frame (``circle`` is ignored).
+        full: no field of view: texture fills the frame (``circle`` and ``vignette`` are ignored; overlays
+            and text are drawn over the texture).
         vignette: darken the tissue towards the rim (to about 55% at the rim).
     """
     h, w = int(size[0]), int(size[1])
@@ -140,20 +141,22 @@ def render_fov_frame(
     if dark:
         tissue *= 0.3
     if full:
-        return np.clip(tissue, 0, 255).astype(np.uint8)
-    xs = np.arange(w, dtype=np.float64) - circle.center_x
-    ys = np.arange(h, dtype=np.float64) - circle.center_y
-    d = np.sqrt(xs[None, :] ** 2 + ys[:, None] ** 2).astype(np.float32)
-    r = np.float32(circle.radius)
-    alpha = np.clip(r - d + np.float32(0.5), 0, 1)
-    if vignette:
-        u = np.clip((d - np.float32(0.7) * r) / (np.float32(0.3) * r), 0, 1)
-        alpha_t = alpha * (1 - np.float32(0.45) * u * u)
+        img = tissue
+        outside = np.ones((h, w, 1), bool)  # overlays and text may go anywhere
     else:
-        alpha_t = alpha
-    border = rng.integers(0, 16, (h, w), dtype=np.uint8).astype(np.float32) * (1 - alpha)
-    img = tissue * alpha_t[..., None] + border[..., None]
-    outside = (d > r + 3)[..., None]
+        xs = np.arange(w, dtype=np.float64) - circle.center_x
+        ys = np.arange(h, dtype=np.float64) - circle.center_y
+        d = np.sqrt(xs[None, :] ** 2 + ys[:, None] ** 2).astype(np.float32)
+        r = np.float32(circle.radius)
+        alpha = np.clip(r - d + np.float32(0.5), 0, 1)
+        if vignette:
+            u = np.clip((d - np.float32(0.7) * r) / (np.float32(0.3) * r), 0, 1)
+            alpha_t = alpha * (1 - np.float32(0.45) * u * u)
+        else:
+            alpha_t = alpha
+        border = rng.integers(0, 16, (h, w), dtype=np.uint8).astype(np.float32) * (1 - alpha)
+        img = tissue * alpha_t[..., None] + border[..., None]
+        outside = (d > r + 3)[..., None]
     fs = h / 720.0  # font and box sizes scale with the frame
     if overlay:
         for (p0, p1, col) in [

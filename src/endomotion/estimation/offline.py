@@ -1,0 +1,248 @@
+"""``endomotion estimate``: the motion table of every frame pair ``(t, t+step)`` of every video in a DB.
+
+Runs through Lightning's ``trainer.predict`` so the same code is batched on one accelerator, on several
+GPUs or nodes (DDP: each rank takes every ``world_size``-th pair), or on CPU processes. Feature estimators
+run inside the DataLoader worker processes (parallel over CPU cores); the deep estimator runs batched in
+the main process on the accelerator while workers decode frames.
+
+Resumable per video: each rank writes a part file per video as soon as it has all its pairs of that
+video (``<out>.parts/``); a rerun skips videos whose parts are complete. The final table is written
+atomically and the parts are removed.
+"""
+
+from __future__ import annotations
+
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import lightning as L
+import numpy as np
+import torch
+from lightning.pytorch.callbacks import BasePredictionWriter
+from torch.utils.data import DataLoader, Dataset, Sampler
+
+from .. import __version__
+from ..errors import EndomotionError, StoreError, UsageError
+from ..io.motion_table import MotionTable, read_motion_table, write_motion_table
+from ..io.store import FrameStore
+from .base import Estimator, EstimatorOutput
+
+__all__ = ["EstimateConfig", "estimate_db", "PairDataset"]
+
+
+@dataclass
+class EstimateConfig:
+    """Options of :func:`estimate_db`."""
+
+    step: int = 5                   # dn: pairs (t, t + step)
+    batch_size: int | None = None   # pairs per batch (default: 64 deep, 8 features)
+    num_workers: int | None = None  # DataLoader workers (default: CPU count, at most 8)
+    accelerator: str = "auto"       # auto | cpu | gpu
+    devices: int | str = "auto"     # devices per node
+    num_nodes: int = 1
+    strategy: str = "auto"          # auto | ddp | ddp_spawn ...
+    split: str | None = None        # only videos of this split (default: all)
+    progress: bool = True
+
+
+def _to_float(x: torch.Tensor) -> torch.Tensor:
+    return x.float().div_(255.0)
+
+
+class PairDataset(Dataset):
+    """Pairs ``(video, t)`` of a DB; item: ``{"vid", "t", "frames" (2, 3, H, W) uint8}``, or, with a worker
+    estimator, the estimate itself (``duv``, ``valid``) computed in the worker process."""
+
+    def __init__(self, db_root: str | Path, videos: list[str], step: int, worker_estimator: Estimator | None = None):
+        self.db = FrameStore(db_root)
+        self.videos = videos
+        self.step = step
+        self.worker_estimator = worker_estimator
+        counts = [max(0, self.db.num_frames(v) - step) for v in videos]
+        self.offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+
+    def __len__(self) -> int:
+        return int(self.offsets[-1])
+
+    def locate(self, i: int) -> tuple[int, int]:
+        vi = int(np.searchsorted(self.offsets, i, side="right") - 1)
+        return vi, int(i - self.offsets[vi])
+
+    def __getitem__(self, i: int) -> dict:
+        vi, t = self.locate(i)
+        frames = torch.from_numpy(self.db.read(self.videos[vi], [t, t + self.step])).permute(0, 3, 1, 2).contiguous()
+        item = {"vid": vi, "t": t}
+        if self.worker_estimator is not None:
+            with torch.inference_mode():
+                out = self.worker_estimator.estimate(_to_float(frames[:1]), _to_float(frames[1:]))
+            item.update(duv=out.duv[0].float(), valid=out.valid[0])
+        else:
+            item["frames"] = frames
+        return item
+
+
+class _RankSampler(Sampler[int]):
+    """Every ``world``-th index from ``rank``, in order, without the padding of ``DistributedSampler``."""
+
+    def __init__(self, n: int, rank: int, world: int):
+        self.idx = range(rank, n, world)
+
+    def __iter__(self):
+        return iter(self.idx)
+
+    def __len__(self) -> int:
+        return len(self.idx)
+
+
+class _EstimateModule(L.LightningModule):
+    def __init__(self, estimator: Estimator, dataset: PairDataset, batch_size: int, num_workers: int, in_worker: bool):
+        super().__init__()
+        self.estimator = estimator
+        net = getattr(estimator, "model", None)
+        self.net = net if isinstance(net, torch.nn.Module) else None  # registered so Lightning moves it
+        self.dataset = dataset
+        self.batch_size = batch_size
+        self.num_workers = num_workers
+        self.in_worker = in_worker
+
+    def predict_dataloader(self):
+        sampler = _RankSampler(len(self.dataset), self.global_rank, self.trainer.world_size)
+        return DataLoader(self.dataset, batch_size=self.batch_size, sampler=sampler, num_workers=self.num_workers,
+                          persistent_workers=False, pin_memory=self.device.type == "cuda")
+
+    def on_predict_start(self) -> None:
+        if hasattr(self.estimator, "to"):
+            self.estimator.to(self.device)
+
+    def predict_step(self, batch, batch_idx):
+        if self.in_worker:
+            return {"vid": batch["vid"], "t": batch["t"], "duv": batch["duv"], "valid": batch["valid"]}
+        frames = _to_float(batch["frames"])
+        out: EstimatorOutput = self.estimator.estimate(frames[:, 0], frames[:, 1])
+        return {"vid": batch["vid"], "t": batch["t"], "duv": out.duv.float().cpu(), "valid": out.valid.cpu()}
+
+
+class _PartWriter(BasePredictionWriter):
+    """Collects a rank's predictions and writes one part file per video as soon as the video is complete."""
+
+    def __init__(self, parts: Path, dataset: PairDataset, meta: dict):
+        super().__init__(write_interval="batch")
+        self.parts = parts
+        self.ds = dataset
+        self.meta = meta
+
+    def on_predict_start(self, trainer, pl_module) -> None:
+        r, w = trainer.global_rank, trainer.world_size
+        self.rank, self.world = r, w
+        self.expected = {}
+        for vi in range(len(self.ds.videos)):
+            lo, hi = int(self.ds.offsets[vi]), int(self.ds.offsets[vi + 1])
+            first = lo + ((r - lo) % w)
+            self.expected[vi] = len(range(first, hi, w))
+        self.buf: dict[int, list] = {vi: [] for vi in self.expected}
+        for vi, n in self.expected.items():
+            if n == 0:
+                self._flush(vi)
+
+    def _flush(self, vi: int) -> None:
+        rows = self.buf.pop(vi, [])
+        vid = self.ds.videos[vi]
+        t = np.array([r[0] for r in rows], dtype=np.int64)
+        duv = np.stack([r[1] for r in rows]).astype(np.float32) if rows else np.zeros((0, 4, 2), np.float32)
+        valid = np.array([r[2] for r in rows], dtype=bool)
+        duv[~valid] = np.nan
+        order = np.argsort(t, kind="stable")
+        table = MotionTable(np.full(len(t), vid, dtype=object), t[order], self.ds.step, duv[order], valid[order], dict(self.meta))
+        write_motion_table(self.parts / f"{vid}.r{self.rank}of{self.world}.parquet", table)
+
+    def write_on_batch_end(self, trainer, pl_module, prediction, batch_indices, batch, batch_idx, dataloader_idx=0):
+        vids = prediction["vid"].tolist()
+        ts = prediction["t"].tolist()
+        duv = prediction["duv"].numpy()
+        valid = prediction["valid"].numpy()
+        touched = set()
+        for k, vi in enumerate(vids):
+            self.buf[vi].append((ts[k], duv[k], bool(valid[k])))
+            touched.add(vi)
+        for vi in touched:
+            if len(self.buf[vi]) == self.expected[vi]:
+                self._flush(vi)
+
+
+def _complete_parts(parts: Path, vid: str) -> list[Path] | None:
+    """The rank parts of ``vid`` if they form a complete set (same world size, all ranks), else None."""
+    found = sorted(parts.glob(f"{vid}.r*of*.parquet"))
+    by_world: dict[int, list[Path]] = {}
+    for p in found:
+        tag = p.name[len(vid) + 2 : -len(".parquet")]
+        try:
+            r, w = (int(x) for x in tag.split("of"))
+        except ValueError:
+            continue
+        by_world.setdefault(w, []).append(p)
+    for w, ps in by_world.items():
+        if len(ps) == w:
+            return ps
+    return None
+
+
+def estimate_db(db_root: str | Path, estimator: Estimator, out: str | Path, config: EstimateConfig | None = None) -> MotionTable:
+    """Write the motion table of all pairs ``(t, t+step)`` of the DB's videos to ``out`` (Parquet).
+
+    Raises:
+        StoreError: empty or broken DB. UsageError: bad step.
+    """
+    cfg = config or EstimateConfig()
+    if cfg.step <= 0:
+        raise UsageError(f"step must be positive, got {cfg.step}")
+    db = FrameStore(db_root)
+    entries = db.videos(cfg.split)
+    if not entries:
+        raise StoreError(f"{db_root}: no videos{' in split ' + cfg.split if cfg.split else ''} to estimate")
+    videos = [e.id for e in entries if e.frames > cfg.step]
+    if not videos:
+        raise UsageError(f"step {cfg.step} leaves no frame pairs: every video has at most {cfg.step} frames")
+    for v in videos:
+        db.reader(v)  # fail early on missing frame files
+    out = Path(out)
+    parts = out.with_name(out.name + ".parts")
+    parts.mkdir(parents=True, exist_ok=True)
+    for stale in parts.glob(".*.tmp*"):
+        stale.unlink(missing_ok=True)
+    meta = {"producer": f"endomotion estimate {__version__}", "estimator": getattr(estimator, "name", type(estimator).__name__),
+            "db": str(Path(db_root).name)}
+    pending = [v for v in videos if not (parts / f"{v}.parquet").is_file() and _complete_parts(parts, v) is None]
+    if pending:
+        in_worker = not isinstance(getattr(estimator, "model", None), torch.nn.Module)
+        import os
+        workers = cfg.num_workers if cfg.num_workers is not None else min(8, os.cpu_count() or 1)
+        bs = cfg.batch_size or (8 if in_worker else 64)
+        ds = PairDataset(db_root, pending, cfg.step, estimator if in_worker else None)
+        module = _EstimateModule(estimator, ds, bs, workers, in_worker)
+        trainer = L.Trainer(accelerator=cfg.accelerator if not in_worker else "cpu",
+                            devices=cfg.devices if not in_worker else 1, num_nodes=cfg.num_nodes,
+                            strategy=cfg.strategy, logger=False, enable_checkpointing=False,
+                            enable_progress_bar=cfg.progress, enable_model_summary=False,
+                            use_distributed_sampler=False, callbacks=[_PartWriter(parts, ds, meta)])
+        trainer.predict(module, return_predictions=False)
+        if not trainer.is_global_zero:
+            return None  # type: ignore[return-value]
+    tables = []
+    for v in videos:
+        final = parts / f"{v}.parquet"
+        if not final.is_file():
+            ps = _complete_parts(parts, v)
+            if ps is None:
+                raise EndomotionError(f"estimation of {v} did not complete; rerun to resume")
+            t = MotionTable.concat([read_motion_table(p) for p in ps])
+            t = t.select(np.argsort(t.frame, kind="stable"))
+            write_motion_table(final, t)
+            for p in ps:
+                p.unlink()
+        tables.append(read_motion_table(final))
+    table = MotionTable.concat(tables)
+    table.metadata.update(meta)
+    write_motion_table(out, table)
+    shutil.rmtree(parts, ignore_errors=True)
+    return table

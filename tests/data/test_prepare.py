@@ -1,0 +1,170 @@
+"""`prepare`: frame counts, shapes, crops without black, splits, resumability, failures, idempotence."""
+
+import json
+import os
+
+import cv2
+import numpy as np
+import pytest
+
+from endomotion.data.prepare import PrepareConfig, prepare
+from endomotion.errors import EndomotionError, UsageError
+from endomotion.io.store import FrameStore
+from endomotion.io.video import write_video
+
+
+def circle_video(path, n=20, size=(180, 320), radius=100, seed=0):
+    """A moving texture inside a black-bordered circle (a tiny stand-in for laparoscopy)."""
+    rng = np.random.default_rng(seed)
+    h, w = size
+    tex = cv2.GaussianBlur(cv2.resize(rng.integers(60, 230, (h // 8, w // 4, 3), dtype=np.uint8), (2 * w, h)), (0, 0), 2)
+    yy, xx = np.mgrid[:h, :w]
+    mask = (xx - w / 2) ** 2 + (yy - h / 2) ** 2 <= radius**2
+    frames = []
+    for i in range(n):
+        f = tex[:, 2 * i : 2 * i + w].copy()
+        f[~mask] = 0
+        frames.append(f)
+    write_video(path, frames, fps=25)
+    return path
+
+
+@pytest.fixture(scope="module")
+def videos(tmp_path_factory):
+    d = tmp_path_factory.mktemp("videos")
+    for k in range(5):
+        circle_video(d / f"clip{k}.mp4", n=20 + 4 * k, seed=k)
+    return d
+
+
+def corner_brightness(db: FrameStore, video: str) -> float:
+    f = db.read(video, [0])[0].astype(float)
+    return min(f[:6, :6].mean(), f[:6, -6:].mean(), f[-6:, :6].mean(), f[-6:, -6:].mean())
+
+
+class TestPrepare:
+    def test_synthetic_folder(self, videos, tmp_path):
+        rep = prepare([videos], tmp_path / "db")
+        db = FrameStore(tmp_path / "db")
+        assert len(db.videos()) == 5 and not rep.failed
+        for k, e in enumerate(db.videos()):
+            assert e.frames == 20 + 4 * k
+            assert db.read(e.id, [0, e.frames - 1]).shape == (2, 240, 320, 3)
+            assert corner_brightness(db, e.id) > 20  # crop is inside the circle: no black corners
+            assert e.circle is not None and abs(e.circle["radius"] - 100) < 4
+        assert set(rep.splits.values()) == {"train", "val", "test"}
+        assert db.manifest["complete"] is True
+
+    def test_crop_none_is_whole_frame(self, videos, tmp_path):
+        prepare([videos / "clip0.mp4"], tmp_path / "db", PrepareConfig(crop="none"))
+        db = FrameStore(tmp_path / "db")
+        e = db.videos()[0]
+        assert e.crop_box["w"] == 320 and e.crop_box["h"] == 180 and e.circle is None
+        assert corner_brightness(db, e.id) < 5  # black border kept
+
+    def test_resume_after_kill_gives_same_db(self, videos, tmp_path, monkeypatch):
+        ref = tmp_path / "ref"
+        prepare([videos], ref)
+        import endomotion.data.prepare as P
+        real = P._prepare_one
+        calls = {"n": 0}
+
+        def dies_on_third(*a, **k):
+            calls["n"] += 1
+            if calls["n"] == 3:
+                raise KeyboardInterrupt  # killed mid-way
+            return real(*a, **k)
+
+        monkeypatch.setattr(P, "_prepare_one", dies_on_third)
+        with pytest.raises(KeyboardInterrupt):
+            prepare([videos], tmp_path / "db")
+        assert len(json.loads((tmp_path / "db" / "manifest.json").read_text())["videos"]) == 2
+        monkeypatch.setattr(P, "_prepare_one", real)
+        rep = prepare([videos], tmp_path / "db")
+        assert len(rep.skipped) == 2 and len(rep.prepared) == 3
+        a, b = FrameStore(ref), FrameStore(tmp_path / "db")
+        assert [(e.id, e.split, e.frames) for e in a.videos()] == [(e.id, e.split, e.frames) for e in b.videos()]
+        for e in a.videos():
+            assert (ref / "frames" / f"{e.id}.jpgs").read_bytes() == (tmp_path / "db" / "frames" / f"{e.id}.jpgs").read_bytes()
+
+    def test_rerun_is_idempotent(self, videos, tmp_path):
+        prepare([videos], tmp_path / "db")
+        before = {p.name: os.stat(p).st_mtime_ns for p in (tmp_path / "db" / "frames").iterdir()}
+        rep = prepare([videos], tmp_path / "db")
+        assert rep.prepared == [] and len(rep.skipped) == 5
+        assert before == {p.name: os.stat(p).st_mtime_ns for p in (tmp_path / "db" / "frames").iterdir()}
+
+    def test_failing_video_is_skipped(self, videos, tmp_path):
+        d = tmp_path / "in"
+        d.mkdir()
+        (d / "broken.mp4").write_bytes(b"\x00" * 5000)
+        (d / "empty.avi").write_bytes(b"")
+        os.symlink(videos / "clip1.mp4", d / "clip1.mp4")
+        rep = prepare([d], tmp_path / "db")
+        assert rep.prepared == ["clip1"] and set(rep.failed) == {"broken", "empty"}
+
+    def test_split_file(self, videos, tmp_path):
+        sf = tmp_path / "split.json"
+        sf.write_text(json.dumps({"train": ["clip0", "clip1", "clip2"], "val": ["clip3"], "test": ["clip4"]}))
+        prepare([videos], tmp_path / "db", PrepareConfig(split_file=str(sf)))
+        db = FrameStore(tmp_path / "db")
+        assert [e.id for e in db.videos("test")] == ["clip4"]
+        sf.write_text(json.dumps({"train": ["clip0"]}))
+        with pytest.raises(UsageError, match="no split given"):
+            prepare([videos], tmp_path / "db2", PrepareConfig(split_file=str(sf)))
+
+
+class TestBadInput:
+    def test_nothing_prepared(self, tmp_path):
+        (tmp_path / "a.mp4").write_text("no video")
+        with pytest.raises(EndomotionError, match="no video could be prepared"):
+            prepare([tmp_path / "a.mp4"], tmp_path / "db")
+
+    def test_out_is_a_file_or_foreign_folder(self, videos, tmp_path):
+        (tmp_path / "file").write_text("x")
+        with pytest.raises(UsageError):
+            prepare([videos], tmp_path / "file")
+        (tmp_path / "foreign").mkdir()
+        (tmp_path / "foreign" / "thesis.tex").write_text("x")
+        with pytest.raises(UsageError, match="not a database"):
+            prepare([videos], tmp_path / "foreign")
+
+    def test_crop_circle_without_circle_fails_that_video(self, tmp_path):
+        rng = np.random.default_rng(0)
+        frames = [cv2.GaussianBlur(rng.integers(0, 255, (120, 160, 3), dtype=np.uint8), (0, 0), 3) for _ in range(5)]
+        write_video(tmp_path / "nocircle.mp4", frames)
+        with pytest.raises(EndomotionError, match="no field-of-view circle"):
+            prepare([tmp_path / "nocircle.mp4"], tmp_path / "db", PrepareConfig(crop="circle"))
+
+
+class TestAutoLaparo:
+    def test_labels_stored(self, videos, tmp_path):
+        d = tmp_path / "autolaparo"
+        d.mkdir()
+        for k in (1, 2, 3):
+            os.symlink(videos / f"clip{k}.mp4", d / f"{k:02d}.mp4")
+        (d / "laparoscope_motion_label.csv").write_text("Clip,Label\n1,0\n2,1\n3,5\n")
+        prepare([d], tmp_path / "db", PrepareConfig(dataset="autolaparo"))
+        import pyarrow.parquet as pq
+        t = pq.read_table(tmp_path / "db" / "labels.parquet").to_pylist()
+        assert [(r["video"], r["label_name"]) for r in t] == [("01", "static"), ("02", "up"), ("03", "zoom_in")]
+        db = FrameStore(tmp_path / "db")
+        assert db.videos()[0].crop_box["w"] == 320  # autolaparo default: no crop
+
+    def test_labels_that_match_no_clip(self, videos, tmp_path):
+        d = tmp_path / "al"
+        d.mkdir()
+        os.symlink(videos / "clip1.mp4", d / "01.mp4")
+        (d / "laparoscope_motion_label.csv").write_text("Clip,Label\n7,0\n")
+        with pytest.raises(EndomotionError, match="none of the 1 clips"):
+            prepare([d], tmp_path / "db", PrepareConfig(dataset="autolaparo"))
+
+
+class TestRealClip:
+    def test_endo_mp4(self, endo_mp4, tmp_path):
+        rep = prepare([endo_mp4], tmp_path / "db", PrepareConfig(dataset="generic"))
+        db = FrameStore(tmp_path / "db")
+        e = db.videos()[0]
+        assert e.frames == 250 and e.circle_source == "detected"
+        assert corner_brightness(db, e.id) > 15
+        assert rep.splits == {"endo": "train"}  # one video cannot be split
