@@ -19,7 +19,7 @@ import pyarrow.parquet as pq
 
 from .. import WORK_SIZE, __version__
 from ..errors import EndomotionError, MotionTableError, StoreError, UsageError, VideoError
-from ..fov.crop import Circle, crop_box_for_circle, full_frame_box
+from ..fov.crop import Circle, content_bounds, crop_box_for_circle, full_frame_box
 from ..io.atomic import atomic_path
 from ..io.motion_table import MotionTable, read_motion_table, write_motion_table
 from ..io.store import MANIFEST, FrameStore, FrameWriter, VideoEntry
@@ -78,12 +78,13 @@ def _sidecar(path: Path) -> dict | None:
     return d.get("endomotion_synth") if isinstance(d, dict) else None
 
 
-def _video_circle(path: Path, samples: int) -> tuple[Circle | None, int]:
+def _video_circle(path: Path, samples: int) -> tuple[Circle | None, tuple[int, int, int, int]]:
+    """The video's field-of-view circle from frames sampled over it, and the content bounds."""
     from ..fov.detect import combine_fits, detect_circle
 
     _, frames = sample_frames(path, samples)
-    fits = [detect_circle(f) for f in frames]
-    return combine_fits(fits), sum(f is not None for f in fits)
+    circle = combine_fits([detect_circle(f) for f in frames])
+    return circle, content_bounds(frames, circle)
 
 
 def _prepare_one(vid: str, path: Path, out: Path, cfg: PrepareConfig, progress: Progress) -> VideoEntry:
@@ -91,16 +92,19 @@ def _prepare_one(vid: str, path: Path, out: Path, cfg: PrepareConfig, progress: 
     side = _sidecar(path)
     mode = cfg.crop_mode()
     circle: Circle | None = None
-    source = None
+    source, bounds = None, None
     if mode != "none":
         if side is not None and side.get("circle"):
             circle, source = Circle.from_dict(side["circle"]), "sidecar"
         else:
-            circle, _ = _video_circle(path, cfg.fov_samples)
+            circle, bounds = _video_circle(path, cfg.fov_samples)
             source = "detected" if circle is not None else "none"
         if circle is None and mode == "circle":
             raise EndomotionError(f"{path.name}: no field-of-view circle found (use --crop auto or none)")
-    box = crop_box_for_circle(circle, info.size, out_size=cfg.size) if circle is not None else full_frame_box(info.size, cfg.size)
+    if circle is not None:
+        box = crop_box_for_circle(circle, info.size, out_size=cfg.size, bounds=bounds)
+    else:
+        box = full_frame_box(info.size, cfg.size)
     task = progress.task(f"prepare {vid}", info.frame_count or None)
     with FrameWriter(out / "frames" / f"{vid}.jpgs", quality=cfg.quality) as w:
         for frame in iter_cropped_frames(path, box):
@@ -108,8 +112,9 @@ def _prepare_one(vid: str, path: Path, out: Path, cfg: PrepareConfig, progress: 
             progress.advance(task)
     n = len(w)
     progress.update(task, total=n)
+    extra = {"synth": {k: side[k] for k in ("camera", "seed", "version") if k in side}} if side else {}
     return VideoEntry(vid, str(path), info.fps, n, "train", cfg.dataset, info.size,
-                      circle.to_dict() if circle else None, box.to_dict(), source)
+                      circle.to_dict() if circle else None, box.to_dict(), source, extra)
 
 
 def _load_existing(out: Path) -> dict[str, VideoEntry]:

@@ -29,6 +29,8 @@ import dataclasses
 import json
 import math
 import os
+import queue
+import threading
 import types
 import typing
 from collections.abc import Callable, Sequence
@@ -306,10 +308,14 @@ def camera_matrix(
 
 
 def _apply(T: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """Apply 3x3 ``T`` to points ``(..., 2)``."""
+    """Apply 3x3 ``T`` to points ``(..., 2)``; ``T`` may be batched ``(..., 3, 3)`` (broadcast with the points)."""
     p = np.asarray(pts, dtype=np.float64)
-    v = p @ T[:2, :2].T + T[:2, 2]
-    w = p @ T[2, :2] + T[2, 2]
+    if T.ndim == 2:
+        v = p @ T[:2, :2].T + T[:2, 2]
+        w = p @ T[2, :2] + T[2, 2]
+    else:
+        v = np.einsum("...ij,...j->...i", T[..., :2, :2], p) + T[..., :2, 2]
+        w = np.einsum("...j,...j->...", T[..., 2, :2], p) + T[..., 2, 2]
     return v / w[..., None]
 
 
@@ -380,6 +386,8 @@ class Trajectory:
         entries_world: ``(k, 2)`` trocar points (outside the world plane, never in view).
         jaw: ``(n, k)`` jaw opening in ``[0, 1]``.
         active: ``(n,)`` index of the tool the camera follows (-1 without tools).
+        focus_world, focus: ``(n, 2)`` the point the camera follows (the active tip, or an invisible target
+            that moves like a tool when there are no instruments) in world / frame pixels.
         events: camera moves: dicts with kind ("recenter" or "zoom_in"), start/end frames, tool, trigger frame,
             offset (tip distance from the crop centre in half-diagonals at the start), zoom [z0, z1], roll_deg.
     """
@@ -397,6 +405,8 @@ class Trajectory:
     active: np.ndarray
     events: list[dict]
     tool_width: float
+    focus_world: np.ndarray
+    focus: np.ndarray
 
     @property
     def n_frames(self) -> int:
@@ -554,6 +564,8 @@ def simulate(
     hd = 0.5 * math.hypot(box.w, box.h)
     geo = _Geometry(config, crop_c)
     n_tools = int(config.n_tools) if config.n_tools is not None else int(r_layout.integers(1, 3))
+    n_visible = n_tools
+    n_tools = max(1, n_tools)  # without instruments the camera follows an invisible target that moves like one
 
     # ---- camera state
     cam_c = geo.wc.copy()
@@ -708,10 +720,10 @@ def simulate(
             tips_w[i, k] = tip_pos(t, i)
             osc = 0.5 + 0.75 * math.sin(2 * math.pi * t.jaw_f * i / fps + t.jaw_ph)
             jaw[i, k] = float(np.clip(osc, 0.0, 1.0)) * (1.0 - t.moving_weight(i))
-        active_arr[i] = active if n_tools else -1
+        active_arr[i] = active
 
         # ---- camera assistant decides
-        if scripted is not None or config.camera == "still" or n_tools == 0 or move is not None:
+        if scripted is not None or config.camera == "still" or move is not None:
             continue
         tip_img = _apply(np.linalg.inv(T_i), tips_w[i, active])
         rho = float(np.linalg.norm(tip_img - crop_c) / hd)
@@ -755,15 +767,19 @@ def simulate(
                     c1 = geo.center_for(tips_w[i, active], target_img, z1, r1, cam_c)
                     move = start_move(i, "zoom_in", c1, z1, r1, r_cam.uniform(*pol.zoom_duration), i, rho)
 
-    tips = np.stack([_apply(np.linalg.inv(camera[i]), tips_w[i]) for i in range(n)]) if n_tools else \
-        np.zeros((n, 0, 2))
+    focus = tips_w[np.arange(n), active_arr]
+    tips_w, jaw = tips_w[:, :n_visible], jaw[:, :n_visible]
+    tips = _apply(np.linalg.inv(camera)[:, None], tips_w) if n_visible else np.zeros((n, 0, 2))
     for ev in events:
         ev["end"] = min(ev["end"], n - 1)
-    entries = np.stack([t.entry for t in tools]) if tools else np.zeros((0, 2))
+        if not n_visible:
+            ev["tool"] = -1
+    entries = np.stack([t.entry for t in tools])[:n_visible].reshape(-1, 2)
     return Trajectory(
         size=config.size, world_size=geo.world_size, circle=circle, crop_box=box, camera=camera, params=params,
-        tips_world=tips_w, tips=tips, entries_world=entries, jaw=jaw, active=active_arr, events=events,
-        tool_width=tm.width * w,
+        tips_world=tips_w, tips=tips, entries_world=entries, jaw=jaw, active=active_arr if n_visible else
+        np.full(n, -1, dtype=np.int64), events=events, tool_width=tm.width * w,
+        focus_world=focus, focus=_apply(np.linalg.inv(camera), focus[:, None])[:, 0],
     )
 
 
@@ -973,7 +989,7 @@ def _inner_region(img: np.ndarray) -> np.ndarray:
 
 
 def _mosaic_world(images: list[np.ndarray], shape: tuple[int, int], rng: np.random.Generator, frame_w: int) -> np.ndarray:
-    """Tile images (random scale, flip, small rotation) with feathered blending over a world of ``shape``."""
+    """Tile images (random scale, flip, rotation) with feathered blending over a world of ``shape``."""
     h, w = shape
     acc = np.zeros((h, w, 3), dtype=np.float32)
     wsum = np.zeros((h, w), dtype=np.float32)
@@ -990,7 +1006,7 @@ def _mosaic_world(images: list[np.ndarray], shape: tuple[int, int], rng: np.rand
             src = src[::-1]
         sh, sw = src.shape[:2]
         scale = tile * rng.uniform(0.85, 1.25) / sw
-        ang = rng.uniform(-20, 20)
+        ang = rng.uniform(-180, 180)
         cx = ix * spacing + rng.uniform(-0.2, 0.2) * spacing
         cy = iy * spacing + rng.uniform(-0.2, 0.2) * spacing
         half = 0.5 * math.hypot(sw, sh) * scale
@@ -1275,7 +1291,7 @@ class SynthVideo:
     motion_path: Path
     sidecar_path: Path
     camera_path: Path | None
-    seed: int
+    seed: int | np.random.SeedSequence
     config: SynthConfig
     trajectory: Trajectory
     skipped: bool = False
@@ -1328,7 +1344,8 @@ def _seed_json(seed: int | np.random.SeedSequence) -> Any:
     return int(seed)
 
 
-def is_complete(out_dir: str | os.PathLike, video_id: str, config: SynthConfig, seed: int) -> bool:
+def is_complete(out_dir: str | os.PathLike, video_id: str, config: SynthConfig,
+                seed: int | np.random.SeedSequence) -> bool:
     """Whether ``out_dir/{video_id}`` was fully written by :func:`synthesize_video` with this config and seed."""
     p = _paths(Path(out_dir), video_id)
     need = [p["video"], p["motion"], p["sidecar"]] + ([p["camera"]] if config.store_camera else [])
@@ -1359,7 +1376,7 @@ def synthesize_video(
     out_dir: str | os.PathLike,
     video_id: str,
     config: SynthConfig | None = None,
-    seed: int = 0,
+    seed: int | np.random.SeedSequence = 0,
     *,
     camera_path: np.ndarray | Callable[[int], np.ndarray] | None = None,
     progress: Any = None,
@@ -1387,13 +1404,43 @@ def synthesize_video(
     n = traj.n_frames
     tick = _progress_fn(progress, n)
     with VideoWriter(p["video"], config.fps, crf=config.crf) as writer:
-        for i in range(n):
-            writer.write(renderer.render(i))
-            if tick is not None:
-                tick(i + 1)
+        _encode_pipelined(writer, (renderer.render(i) for i in range(n)), tick)
     _write_ground_truth(p, video_id, config, seed, traj)
     return SynthVideo(video_id, p["video"], p["motion"], p["sidecar"], p["camera"] if config.store_camera else None,
-                      seed if isinstance(seed, int) else 0, config, traj)
+                      seed, config, traj)
+
+
+def _encode_pipelined(writer: VideoWriter, frames: Any, tick: Callable[[int], None] | None) -> None:
+    """Render (this thread) and encode (a worker thread) in parallel; OpenCV and FFmpeg release the GIL.
+
+    An error on either side stops both and is raised here (the writer then discards its temporary file).
+    """
+    q: queue.Queue = queue.Queue(maxsize=4)
+    errors: list[BaseException] = []
+
+    def work() -> None:
+        try:
+            while (item := q.get()) is not None:
+                writer.write(item)
+        except BaseException as e:  # noqa: BLE001 - re-raised in the caller's thread
+            errors.append(e)
+            while q.get() is not None:  # keep the producer from blocking
+                pass
+
+    th = threading.Thread(target=work, name="endomotion-synth-encode", daemon=True)
+    th.start()
+    try:
+        for i, frame in enumerate(frames):
+            if errors:
+                break
+            q.put(frame)
+            if tick is not None:
+                tick(i + 1)
+    finally:
+        q.put(None)
+        th.join()
+    if errors:
+        raise errors[0]
 
 
 def _write_ground_truth(p: dict[str, Path], video_id: str, config: SynthConfig, seed: Any, traj: Trajectory) -> None:

@@ -9,6 +9,7 @@ source pixels (synthetic ground truth) can be expressed exactly in crop pixels.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import asdict, dataclass
 
 import cv2
@@ -16,7 +17,7 @@ import numpy as np
 
 from .. import WORK_SIZE
 
-__all__ = ["Circle", "CropBox", "crop_box_for_circle", "full_frame_box", "apply_crop"]
+__all__ = ["Circle", "CropBox", "crop_box_for_circle", "content_bounds", "full_frame_box", "apply_crop"]
 
 
 @dataclass(frozen=True)
@@ -75,6 +76,7 @@ def crop_box_for_circle(
     *,
     margin: float = 0.02,
     out_size: tuple[int, int] = WORK_SIZE,
+    bounds: tuple[int, int, int, int] | None = None,
 ) -> CropBox:
     """Largest rectangle of aspect ``W:H`` of ``out_size`` inside the circle and the frame.
 
@@ -83,11 +85,16 @@ def crop_box_for_circle(
         frame_size: source ``(H, W)``.
         margin: safety margin as a fraction of the radius (at least 2 px) taken off the radius.
         out_size: output ``(H, W)``; its aspect (4:3 for 240x320) is the rectangle's.
+        bounds: ``(x_min, y_min, x_max, y_max)`` inclusive pixel range the crop must stay in (e.g. the rows
+            that are not a dark strip, from :func:`content_bounds`); default the whole frame.
 
     Returns:
         Integer box; every pixel of it lies inside the shrunk circle and the frame.
     """
     fh, fw = int(frame_size[0]), int(frame_size[1])
+    bx0, by0, bx1, by1 = bounds if bounds is not None else (0, 0, fw - 1, fh - 1)
+    if not (0 <= bx0 < bx1 < fw and 0 <= by0 < by1 < fh):
+        raise ValueError(f"bounds {bounds} do not lie inside a frame of size {frame_size}")
     aspect = out_size[1] / out_size[0]
     r = circle.radius - max(2.0, margin * circle.radius)
     if r <= 4:
@@ -95,12 +102,12 @@ def crop_box_for_circle(
     # Search the rectangle centre on a grid; for each centre the largest height follows in closed form:
     # farthest corner (|dx| + a*h/2, |dy| + h/2) must lie in the circle; the frame bounds cap h too.
     best = (-1.0, 0.0, 0.0)
-    cx0 = min(max(circle.center_x, 0.0), fw - 1.0)
-    cy0 = min(max(circle.center_y, 0.0), fh - 1.0)
+    cx0 = min(max(circle.center_x, bx0), bx1)
+    cy0 = min(max(circle.center_y, by0), by1)
     span = r
     for _ in range(4):  # coarse-to-fine
         us = np.append(np.linspace(cx0 - span, cx0 + span, 41), circle.center_x)
-        vs = np.append(np.linspace(cy0 - span, cy0 + span, 41), [circle.center_y, (fh - 1) / 2.0])
+        vs = np.append(np.linspace(cy0 - span, cy0 + span, 41), [circle.center_y, (by0 + by1) / 2.0])
         U, V = np.meshgrid(us, vs)
         dx = np.abs(U - circle.center_x)
         dy = np.abs(V - circle.center_y)
@@ -111,7 +118,7 @@ def crop_box_for_circle(
         disc = B**2 - 4 * A * C
         t = np.where(disc >= 0, (-B + np.sqrt(np.maximum(disc, 0))) / (2 * A), -1.0)
         # frame: pixel centres x in [0, fw-1]; rectangle spans [u - a t, u + a t] x [v - t, v + t]
-        t = np.minimum.reduce([t, V + 0.5, fh - 0.5 - V, (U + 0.5) / aspect, (fw - 0.5 - U) / aspect])
+        t = np.minimum.reduce([t, V - by0 + 0.5, by1 + 0.5 - V, (U - bx0 + 0.5) / aspect, (bx1 + 0.5 - U) / aspect])
         # among (near-)ties prefer the centre closest to the circle's centre
         score = t - 1e-6 * np.hypot(U - circle.center_x, V - circle.center_y)
         i = np.unravel_index(np.argmax(score), t.shape)
@@ -130,12 +137,41 @@ def crop_box_for_circle(
         h, w = k * qh, k * qw
         x0 = int(round(u - w / 2.0))
         y0 = int(round(v - h / 2.0))
-        x0 = min(max(x0, 0), fw - w)
-        y0 = min(max(y0, 0), fh - h)
+        x0 = min(max(x0, bx0), bx1 + 1 - w)
+        y0 = min(max(y0, by0), by1 + 1 - h)
         if _box_inside(x0, y0, w, h, circle.center_x, circle.center_y, r):
             return CropBox(x0, y0, w, h, out_size)
         k -= 1
     raise ValueError("no 4:3 rectangle fits inside the field of view and the frame")
+
+
+def content_bounds(frames: list[np.ndarray], circle: Circle | None = None, *, relative: float = 0.4) -> tuple[int, int, int, int]:
+    """Inclusive ``(x_min, y_min, x_max, y_max)`` of the rows and columns that carry image content.
+
+    On the median over ``frames`` (uint8 RGB ``(H, W, 3)``) of the brightest channel, a row (column) is
+    content when the median of its pixels inside ``circle`` (all pixels without one) reaches ``relative``
+    times the median of all pixels inside it. Dark strips along the frame edges (recorder bars, the dim
+    last rows some encoders leave) are thereby kept out of the crop.
+    """
+    if not frames:
+        raise ValueError("no frames given")
+    m = np.median(np.stack([f.max(axis=2) for f in frames]), axis=0)
+    h, w = m.shape
+    inside = np.ones((h, w), dtype=bool)
+    if circle is not None:
+        yy, xx = np.mgrid[:h, :w]
+        inside = (xx - circle.center_x) ** 2 + (yy - circle.center_y) ** 2 <= circle.radius**2
+    if not inside.any():
+        return (0, 0, w - 1, h - 1)
+    ref = float(np.median(m[inside]))
+    masked = np.where(inside, m, np.nan)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        rows = np.flatnonzero(np.nanmedian(masked, axis=1) >= relative * ref)
+        cols = np.flatnonzero(np.nanmedian(masked, axis=0) >= relative * ref)
+    if ref <= 0 or rows.size < 2 or cols.size < 2:
+        return (0, 0, w - 1, h - 1)
+    return (int(cols[0]), int(rows[0]), int(cols[-1]), int(rows[-1]))
 
 
 def _box_inside(x0: int, y0: int, w: int, h: int, cx: float, cy: float, r: float) -> bool:

@@ -1,29 +1,35 @@
 """Field-of-view circle detection without learned weights (after Budd et al. 2022).
 
-The method follows the description of "Rapid and robust endoscopic content area estimation" (Budd,
-Garcia-Peraza-Herrera, Huber, Ourselin, Vercauteren, 2022):
+The approach follows the description of "Rapid and robust endoscopic content area estimation" (Budd,
+Garcia-Peraza-Herrera, Huber, Ourselin, Vercauteren, 2022): edge candidates on a few scan lines, then a
+robust circle fit with plausibility checks. This implementation:
 
-1. The frame is converted to grey and downscaled (``cv2.INTER_AREA``, longest side
-   :attr:`FovConfig.working_size`) and lightly blurred.
-2. A set of rows is scanned from the left and from the right frame edge inwards (and a few columns from
-   the top and bottom; these only help when the circle's top or bottom is visible). Every position is an
-   edge candidate, scored by the smoothed intensity gradient pointing inwards (darker outside), weighted by
-   how dark the whole segment between the frame edge and the candidate is; a candidate is valid only
-   when the segment just inside it is clearly brighter than the segment outside it (which rejects
-   burnt-in white text and thin overlays in the black border). The best valid candidate per scan line is
-   kept and localised to sub-pixel precision (parabola through the gradient peak).
-3. A seeded RANSAC (3-point circle hypotheses, truncated-quadratic MSAC cost) fits a circle to the
-   candidates; it is refined on its inliers by an algebraic (Kasa) fit and a few Gauss-Newton steps of
-   the geometric distance.
-4. Plausibility: enough inliers (count and fraction), radius and centre within bounds, and the frame
-   outside the circle is dark relative to the inside. Otherwise there is no circle (``None``).
+1. Converts the frame to grey, downscales it (``cv2.INTER_AREA``, longest side
+   :attr:`FovConfig.working_size`) and blurs it lightly.
+2. Scans ``n_rows`` rows from the left and from the right frame edge inwards, and ``n_cols`` columns from
+   the top and bottom (those only help where the circle's top or bottom is visible; rows alone suffice
+   for a circle clipped at the top and bottom). A position is a candidate when the smoothed gradient
+   points inwards (darker outside), the pixels just outside are mostly dark, the segment just inside is
+   brighter and smooth (burnt-in text is rough at working scale, which rejects it); candidates are scored
+   by gradient x the dark fraction of the whole segment between the frame edge and the candidate. The
+   ``candidates_per_line`` best per line are kept (a status box in the border may win a line, the rim
+   is then the second) and localised to sub-pixel precision by a parabola through the gradient peak.
+3. Fits a circle by seeded RANSAC (3-point hypotheses from distinct lines; a line supports a hypothesis
+   through its nearest candidate; truncated-L1 cost), then refines it on the inliers by an algebraic
+   (Kasa) fit and Gauss-Newton steps on the geometric distances.
+4. Accepts it only when plausible: enough inlier lines (count and fraction), inliers spread over at
+   least ``min_arc`` degrees, radius and centre within bounds, the frame outside the circle mostly dark
+   (median and dark fraction, robust to bright overlays) and darker than the inside, and at least
+   ``min_boundary_support`` of the visible circle boundary dark outside / brighter inside. Otherwise
+   there is no circle (``None``).
 
 All points are ``(x, y)`` in source pixels with pixel centres at integers; the working image is mapped
 with ``cv2.resize``'s pixel-centre convention, ``x_src = (x_work + 0.5) / s - 0.5``.
 
-For a video, :func:`detect_video` fits sampled frames, rejects outlier fits by a robust z-score
-(median/MAD of centre and radius), interpolates them and missing fits from their neighbours, smooths the
-series with a running median (:func:`smooth_fits`) and reports the median of the inlier fits.
+For a video, :func:`detect_video` fits evenly spaced sample frames, rejects outlier fits by a robust
+z-score (median/MAD of centre and radius), and reports the median of the inlier fits
+(:func:`combine_fits`); :func:`smooth_fits` interpolates outliers and missing fits from their neighbours
+and smooths the per-frame series with a running median.
 """
 
 from __future__ import annotations
@@ -47,7 +53,8 @@ class FovConfig:
     """Parameters of :func:`detect_circle` and :func:`detect_video`.
 
     Intensities marked *relative* are fractions of the frame's reference brightness ``ref`` (90th
-    percentile of the scanned lines' smoothed intensities); lengths marked *working px* are pixels of the downscaled image.
+    percentile of the scanned lines' smoothed intensities); *working px* are pixels of the downscaled
+    image.
     """
 
     working_size: int = 320
@@ -99,6 +106,12 @@ class FovConfig:
     """Allowed radius as multiples of the frame height."""
     center_margin: float = 0.25
     """How far (fraction of the frame width/height) the centre may lie outside the frame."""
+    min_boundary_support: float = 0.5
+    """Least fraction of the circle's visible boundary with dark outside and brighter inside."""
+    boundary_samples: int = 90
+    """Points sampled on the circle for that test."""
+    boundary_offset: float = 2.0
+    """Distance (working px) from the circle of the outside/inside samples of that test."""
     max_dark_ratio: float = 0.4
     """Largest median intensity outside the circle (inside the frame) as a fraction of the inside's mean."""
     min_dark_fraction: float = 0.6
@@ -111,7 +124,8 @@ class FovConfig:
     """RANSAC seed; equal inputs and seeds give equal results."""
     # video level
     outlier_z: float = 3.0
-    """Robust z-score (median/MAD of centre x, y and radius) above which a frame's fit is an outlier."""
+    """Robust z-score (median/MAD of centre x, y and radius; scale at least 1% of the radius) above which a
+    frame's fit is an outlier."""
     smooth_window: int = 5
     """Running-median window (frames) of the smoothed per-frame series."""
     min_detection_rate: float = 0.3
@@ -168,9 +182,9 @@ def _to_gray(frame: np.ndarray) -> np.ndarray:
     if frame.dtype != np.uint8:
         raise ValueError(f"frame must be uint8, got {frame.dtype}")
     if frame.ndim == 3 and frame.shape[2] == 3:
-        gray = cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY)
+        gray = cv2.cvtColor(np.ascontiguousarray(frame), cv2.COLOR_RGB2GRAY)
     elif frame.ndim == 2:
-        gray = frame
+        gray = np.ascontiguousarray(frame)
     else:
         raise ValueError(f"frame must be (H, W, 3) RGB or (H, W) grey, got shape {frame.shape}")
     if gray.shape[0] < 16 or gray.shape[1] < 16:
@@ -251,14 +265,19 @@ def _scan(smooth: np.ndarray, raw: np.ndarray, ref: float, dark_level: float, cf
     return out
 
 
-def _edge_points(small: np.ndarray, cfg: FovConfig) -> tuple[np.ndarray, float, float]:
-    """Edge candidates ``(N_lines, K, 2)`` ``(x, y)`` in working px (NaN: none), reference and dark level."""
+def _edge_points(small: np.ndarray, sm: np.ndarray, cfg: FovConfig) -> tuple[np.ndarray, float, float]:
+    """Edge candidates of the working image ``small`` (``sm``: blurred) and its reference and dark level.
+
+    Returns:
+        ``(N_lines, K, 2)`` ``(x, y)`` working px, only lines with a candidate (NaN: none), ``ref``,
+        ``dark_level``.
+    """
     hw, ww = small.shape
-    sm = cv2.GaussianBlur(small, (0, 0), cfg.blur_sigma) if cfg.blur_sigma > 0 else small
-    ry = np.unique(np.round(np.linspace(cfg.scan_margin * (hw - 1), (1 - cfg.scan_margin) * (hw - 1), cfg.n_rows)).astype(int))
+    m = cfg.scan_margin
+    ry = np.unique(np.round(np.linspace(m * (hw - 1), (1 - m) * (hw - 1), cfg.n_rows)).astype(int))
     s_rows, r_rows = sm[ry].astype(np.float32), small[ry].astype(np.float32)
     if cfg.n_cols > 0:
-        cx = np.unique(np.round(np.linspace(cfg.scan_margin * (ww - 1), (1 - cfg.scan_margin) * (ww - 1), cfg.n_cols)).astype(int))
+        cx = np.unique(np.round(np.linspace(m * (ww - 1), (1 - m) * (ww - 1), cfg.n_cols)).astype(int))
         s_cols, r_cols = sm[:, cx].T.astype(np.float32), small[:, cx].T.astype(np.float32)
         sample = np.concatenate([s_rows.ravel(), s_cols.ravel()])
     else:
@@ -272,12 +291,15 @@ def _edge_points(small: np.ndarray, cfg: FovConfig) -> tuple[np.ndarray, float, 
         return np.zeros((0, cfg.candidates_per_line, 2)), ref, dark_level
     k = cfg.candidates_per_line
     yy = np.broadcast_to(ry.astype(np.float64)[:, None], (len(ry), k))
-    lr = _scan(np.concatenate([s_rows, s_rows[:, ::-1]]), np.concatenate([r_rows, r_rows[:, ::-1]]), ref, dark_level, cfg)
+    # left and right scans in one batch: the right scan is the reversed rows
+    lr = _scan(np.concatenate([s_rows, s_rows[:, ::-1]]), np.concatenate([r_rows, r_rows[:, ::-1]]),
+               ref, dark_level, cfg)
     nr = len(ry)
     pts = [np.stack([lr[:nr], yy], -1), np.stack([ww - 1 - lr[nr:], yy], -1)]
     if len(cx):
         xx = np.broadcast_to(cx.astype(np.float64)[:, None], (len(cx), k))
-        tb = _scan(np.concatenate([s_cols, s_cols[:, ::-1]]), np.concatenate([r_cols, r_cols[:, ::-1]]), ref, dark_level, cfg)
+        tb = _scan(np.concatenate([s_cols, s_cols[:, ::-1]]), np.concatenate([r_cols, r_cols[:, ::-1]]),
+                   ref, dark_level, cfg)
         nc = len(cx)
         pts += [np.stack([xx, tb[:nc]], -1), np.stack([xx, hw - 1 - tb[nc:]], -1)]
     pts = np.concatenate(pts)
@@ -409,6 +431,28 @@ def _arc_span(p: np.ndarray, c: np.ndarray) -> float:
     return float(360.0 - gaps.max())
 
 
+def _boundary_support(sm: np.ndarray, c: np.ndarray, ref: float, dark_level: float, cfg: FovConfig) -> float:
+    """Fraction of the visible boundary of circle ``c`` (working px) that looks like a rim.
+
+    Samples ``boundary_samples`` points on the circle inside the frame; a point supports the circle when
+    the smoothed image ``boundary_offset`` px outside it is dark and ``boundary_offset`` px inside it is
+    brighter by half of ``min_contrast``. Returns 0 with fewer than 8 visible points.
+    """
+    hw, ww = sm.shape
+    t = np.linspace(0.0, 2.0 * np.pi, cfg.boundary_samples, endpoint=False)
+    ct, st = np.cos(t), np.sin(t)
+    o = cfg.boundary_offset
+    xo, yo = np.rint(c[0] + (c[2] + o) * ct), np.rint(c[1] + (c[2] + o) * st)
+    xi, yi = np.rint(c[0] + (c[2] - o) * ct), np.rint(c[1] + (c[2] - o) * st)
+    vis = (xo >= 0) & (xo < ww) & (yo >= 0) & (yo < hw) & (xi >= 0) & (xi < ww) & (yi >= 0) & (yi < hw)
+    if vis.sum() < 8:
+        return 0.0
+    vo = sm[yo[vis].astype(np.intp), xo[vis].astype(np.intp)].astype(np.float32)
+    vi = sm[yi[vis].astype(np.intp), xi[vis].astype(np.intp)].astype(np.float32)
+    ok = (vo < dark_level) & (vi - vo >= 0.5 * cfg.min_contrast * ref)
+    return float(ok.mean())
+
+
 def _darkness_ok(small: np.ndarray, c: np.ndarray, ref: float, dark_level: float, cfg: FovConfig) -> bool:
     """Whether the frame outside circle ``c`` (working px) is mostly dark and the inside brighter.
 
@@ -457,7 +501,8 @@ def detect_circle(frame: np.ndarray, *, config: FovConfig | None = None) -> Circ
     else:
         small, hw, ww = gray, h, w
     sx, sy = ww / w, hw / h
-    pts, ref, dark_level = _edge_points(small, cfg)
+    sm = cv2.GaussianBlur(small, (0, 0), cfg.blur_sigma) if cfg.blur_sigma > 0 else small
+    pts, ref, dark_level = _edge_points(small, sm, cfg)
     if len(pts) < max(3, cfg.min_inliers):
         return None
     r_lo, r_hi = cfg.radius_range[0] * hw, cfg.radius_range[1] * hw
@@ -476,6 +521,8 @@ def detect_circle(frame: np.ndarray, *, config: FovConfig | None = None) -> Circ
         return None
     if not _darkness_ok(small, c, ref, dark_level, cfg):
         return None
+    if _boundary_support(sm, c, ref, dark_level, cfg) < cfg.min_boundary_support:
+        return None
     return Circle(
         float((c[0] + 0.5) / sx - 0.5),
         float((c[1] + 0.5) / sy - 0.5),
@@ -486,11 +533,15 @@ def detect_circle(frame: np.ndarray, *, config: FovConfig | None = None) -> Circ
 # ----------------------------------------------------------------------------------------------- video
 
 
-def _robust_inliers(arr: np.ndarray, z: float, floor: float = 1.0) -> np.ndarray:
-    """Rows of ``arr`` ``(N, 3)`` whose robust z-score (median/MAD, scale at least ``floor``) is <= ``z``."""
+def _robust_inliers(arr: np.ndarray, z: float) -> np.ndarray:
+    """Rows of ``arr`` ``(N, 3)`` ``(cx, cy, r)`` whose robust z-scores are all <= ``z``.
+
+    The scale is 1.4826 x MAD per column, at least 1% of the median radius and 1 px, so that the
+    sub-pixel agreement of a static field of view does not turn a few pixels of real motion into outliers.
+    """
     med = np.median(arr, axis=0)
     mad = np.median(np.abs(arr - med), axis=0) * 1.4826
-    scale = np.maximum(mad, floor)
+    scale = np.maximum(mad, max(1.0, 0.01 * abs(float(med[2]))))
     return (np.abs(arr - med) / scale <= z).all(axis=1)
 
 
@@ -511,7 +562,7 @@ def combine_fits(fits: list[Circle | None], *, z: float = 3.0, min_rate: float =
     """One circle from several frames' fits: the component-wise median of the inlier fits.
 
     Inliers are the fits whose centre x, centre y and radius lie within ``z`` robust standard deviations
-    (1.4826 x MAD, at least 1 px) of the median.
+    (1.4826 x MAD, at least 1% of the median radius and 1 px) of the median.
 
     Args:
         fits: per-frame circles (source pixels), ``None`` where a frame has none.
@@ -528,10 +579,10 @@ def smooth_fits(fits: list[Circle | None], *, z: float = 3.0, window: int = 5) -
     """Reject outlier fits, fill gaps from neighbours, and smooth a per-frame series of circles.
 
     Outliers are fits whose centre x, centre y or radius lies more than ``z`` robust standard deviations
-    (1.4826 x MAD, at least 1 px) from the median of all fits. Outliers and ``None`` entries are linearly
-    interpolated from the nearest valid fits before and after (held constant beyond the ends), then each
-    of ``(cx, cy, r)`` is smoothed by a centred running median of ``window`` entries (rounded up to an odd
-    number; the series is extended by its end values).
+    (1.4826 x MAD, at least 1% of the median radius and 1 px) from the median of all fits. Outliers and
+    ``None`` entries are linearly interpolated from the nearest valid fits before and after (held
+    constant beyond the ends), then each of ``(cx, cy, r)`` is smoothed by a centred running median of
+    ``window`` entries (rounded up to an odd number; the series is extended by its end values).
 
     Args:
         fits: per-frame circles (source pixels), ``None`` where a frame has none; equally spaced in time.
@@ -605,7 +656,8 @@ def detect_video(
         indices.append(i)
     if not indices:
         raise VideoError(f"{path}: no decodable video frame")
-    fov = VideoFov(None, per_frame, indices, [None] * len(indices), [False] * len(indices), (int(size[0]), int(size[1])))
+    n = len(indices)
+    fov = VideoFov(None, per_frame, indices, [None] * n, [False] * n, (int(size[0]), int(size[1])))
     fov.circle, keep = _combine(per_frame, cfg.outlier_z, cfg.min_detection_rate)
     if fov.circle is not None:
         fov.inliers = keep

@@ -99,7 +99,8 @@ def _texture(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
     spec = np.zeros((h, w), np.uint8)
     for _ in range(int(rng.integers(3, 10))):
         c = (int(rng.integers(0, w)), int(rng.integers(0, h)))
-        cv2.ellipse(spec, c, (int(rng.integers(2, 12)), int(rng.integers(2, 8))), float(rng.uniform(0, 180)), 0, 360, 255, -1)
+        axes = (int(rng.integers(2, 12)), int(rng.integers(2, 8)))
+        cv2.ellipse(spec, c, axes, float(rng.uniform(0, 180)), 0, 360, 255, -1)
     spec = cv2.GaussianBlur(spec, (0, 0), 1.5)
     ys, xs = np.nonzero(spec)
     a = spec[ys, xs].astype(np.float32)[:, None] / 255.0

@@ -1,0 +1,498 @@
+"""Synthetic homography training pairs from still-camera clips (Huber et al. 2022, after DeTone et al. 2016).
+
+Two frames of a clip in which the camera does not move (so only tools and tissue differ) are turned into a
+training pair with a known camera motion:
+
+1. both frames are flipped alike (optional), then resized to a canvas a little larger than the output
+   (``canvas_scale``; the paper crops 240x320 windows from 306x408 images);
+2. a random window of the output size is chosen in the canvas and its four corners are perturbed uniformly by
+   up to ``rho`` pixels (``rho`` is given at 240x320 and scaled with the output size); the draw is rejected and
+   redrawn unless the perturbed quadrilateral is convex and lies inside the canvas;
+3. ``img_a`` is the window of frame 1, ``img_b`` is frame 2 sampled on the perturbed quadrilateral, so the
+   corners of ``img_b`` lie at the perturbed corners in ``img_a``'s pixel coordinates: the target
+   ``duv = perturbed - window corners`` is exactly the motion from ``img_a`` to ``img_b`` in the convention of
+   ``docs/conventions.md`` (``warp_to_reference(img_b, duv)`` equals ``img_a`` where only the camera moved);
+4. the same photometric change (brightness, contrast, saturation, hue, noise level) is applied to both.
+
+Generation is batched on the tensors' device (:func:`make_batch`); random numbers come from a caller-owned
+``torch.Generator``, so a run is reproducible. :class:`StillPairDataset` only reads uint8 frame pairs in
+the data-loader workers; the homographies are made in the training step.
+
+Segments are ``(video, start, end)`` with ``end`` **inclusive** (frame indices of the frame store).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from kornia.geometry.transform import get_perspective_transform
+from torch import Tensor
+
+from .. import WORK_SIZE
+from ..errors import EndomotionError
+from ..geometry import Size, image_corners
+from ..io.store import FrameStore
+
+__all__ = [
+    "Segment",
+    "PhotometricConfig",
+    "PairSynthesisConfig",
+    "sample_quads",
+    "sample_photometric",
+    "apply_photometric",
+    "make_batch",
+    "StillPairDataset",
+    "PairSampler",
+    "read_segments_csv",
+    "validate_segments",
+    "still_segments_from_db",
+    "split_segments",
+]
+
+Segment = tuple[str, int, int]
+"""``(video, start_frame, end_frame)``, ``end_frame`` inclusive."""
+
+
+# ------------------------------------------------------------------------------------------------ configs
+@dataclass
+class PhotometricConfig:
+    """Ranges of the photometric augmentation (one draw per pair, applied to both frames)."""
+
+    brightness: float = 0.1   # additive shift, uniform in [-b, b]
+    contrast: float = 0.2     # contrast factor about the per-image mean, uniform in [1-c, 1+c]
+    saturation: float = 0.2   # saturation factor, uniform in [1-s, 1+s]
+    hue: float = 0.02         # hue shift in turns (1 = 360 degrees), uniform in [-h, h]
+    noise: float = 0.02       # Gaussian noise sigma, uniform in [0, noise] (independent noise per frame)
+
+
+@dataclass
+class PairSynthesisConfig:
+    """How :func:`make_batch` turns frame pairs into training pairs."""
+
+    out_size: tuple[int, int] = WORK_SIZE  # (H, W) of the pairs (the network's input size)
+    rho: float = 48.0                      # max corner perturbation in px at 240x320, scaled with out_size
+    canvas_scale: float = 408 / 320        # canvas = out_size * canvas_scale (paper: 306x408 for 240x320)
+    hflip: float = 0.5                     # probability of a horizontal flip (both frames)
+    vflip: float = 0.5                     # probability of a vertical flip (both frames)
+    photometric: PhotometricConfig | None = field(default_factory=PhotometricConfig)  # None: no augmentation
+    max_rounds: int = 100                  # rejection-sampling rounds before giving up
+
+    def rho_xy(self) -> tuple[float, float]:
+        """``rho`` in x and y at ``out_size``."""
+        h, w = self.out_size
+        return float(self.rho) * w / WORK_SIZE[1], float(self.rho) * h / WORK_SIZE[0]
+
+    def canvas_size(self) -> Size:
+        h, w = self.out_size
+        return int(round(h * self.canvas_scale)), int(round(w * self.canvas_scale))
+
+
+# ------------------------------------------------------------------------------------------------ sampling
+def _uniform(shape, gen: torch.Generator, device, lo=0.0, hi=1.0, dtype=torch.float64) -> Tensor:
+    u = torch.rand(shape, generator=gen, device=gen.device, dtype=dtype)
+    return (lo + (hi - lo) * u).to(device)
+
+
+def _convex(quad: Tensor) -> Tensor:
+    """``(..., 4, 2)`` -> bool: the quadrilateral TL, TR, BR, BL is strictly convex with clockwise-on-screen order."""
+    e = quad.roll(-1, dims=-2) - quad
+    f = e.roll(-1, dims=-2)
+    cross = e[..., 0] * f[..., 1] - e[..., 1] * f[..., 0]
+    return (cross > 0).all(dim=-1)
+
+
+def sample_quads(n: int, canvas_size: Size, out_size: Size, rho_xy: tuple[float, float], gen: torch.Generator,
+                 *, device: torch.device | str | None = None, max_rounds: int = 100,
+                 candidates: int = 8) -> tuple[Tensor, Tensor]:
+    """Random windows and corner perturbations whose quadrilaterals lie inside the canvas.
+
+    The window's top-left ``tl`` is uniform over the positions where the window fits the canvas, each corner
+    offset ``delta`` is uniform in ``[-rho_x, rho_x] x [-rho_y, rho_y]``; a draw is accepted if the perturbed
+    corners ``tl + corners + delta`` are a strictly convex quadrilateral inside ``[0, Wc-1] x [0, Hc-1]``
+    (vectorised rejection sampling: ``candidates`` draws per pending pair per round, the first valid one kept),
+    so ``(tl, delta)`` is uniform over the feasible set.
+
+    Returns:
+        ``tl`` ``(n, 2)`` and ``delta`` ``(n, 4, 2)`` (float64, ``(x, y)`` pixels).
+
+    Raises:
+        ValueError: the canvas is smaller than the window or no feasible draw was found.
+    """
+    device = torch.device(device) if device is not None else gen.device
+    hc, wc = int(canvas_size[0]), int(canvas_size[1])
+    h, w = int(out_size[0]), int(out_size[1])
+    if hc < h or wc < w:
+        raise ValueError(f"canvas {hc}x{wc} is smaller than the window {h}x{w}")
+    corners = image_corners((h, w), dtype=torch.float64, device=device)
+    rx, ry = float(rho_xy[0]), float(rho_xy[1])
+    tl = torch.zeros(n, 2, dtype=torch.float64, device=device)
+    delta = torch.zeros(n, 4, 2, dtype=torch.float64, device=device)
+    pending = torch.arange(n, device=device)
+    for _ in range(max_rounds):
+        if pending.numel() == 0:
+            break
+        m = pending.numel()
+        c_tl = torch.stack([_uniform((m, candidates), gen, device, 0.0, wc - w),
+                            _uniform((m, candidates), gen, device, 0.0, hc - h)], dim=-1)
+        c_d = torch.stack([_uniform((m, candidates, 4), gen, device, -rx, rx),
+                           _uniform((m, candidates, 4), gen, device, -ry, ry)], dim=-1)
+        quad = c_tl[:, :, None, :] + corners + c_d
+        ok = ((quad[..., 0] >= 0) & (quad[..., 0] <= wc - 1) & (quad[..., 1] >= 0) & (quad[..., 1] <= hc - 1)).all(-1)
+        ok &= _convex(quad)
+        any_ok = ok.any(dim=1)
+        first = ok.to(torch.int8).argmax(dim=1)
+        got = pending[any_ok]
+        sel = first[any_ok]
+        rows = torch.nonzero(any_ok).squeeze(1)
+        tl[got] = c_tl[rows, sel]
+        delta[got] = c_d[rows, sel]
+        pending = pending[~any_ok]
+    if pending.numel():
+        raise ValueError(f"no feasible perturbation found for {pending.numel()} pair(s) in {max_rounds} rounds "
+                         f"(rho {rho_xy} too large for a {h}x{w} window in a {hc}x{wc} canvas?)")
+    return tl, delta
+
+
+def sample_photometric(n: int, cfg: PhotometricConfig, gen: torch.Generator, *,
+                       device: torch.device | str | None = None) -> dict[str, Tensor]:
+    """One draw of photometric parameters per pair: ``brightness, contrast, saturation, hue, noise`` ``(n,)``.
+
+    ``hue`` is returned in radians.
+    """
+    device = torch.device(device) if device is not None else gen.device
+
+    def u(lo, hi):
+        return _uniform((n,), gen, device, lo, hi, dtype=torch.float32)
+
+    return {
+        "brightness": u(-cfg.brightness, cfg.brightness),
+        "contrast": u(1.0 - cfg.contrast, 1.0 + cfg.contrast),
+        "saturation": u(1.0 - cfg.saturation, 1.0 + cfg.saturation),
+        "hue": u(-cfg.hue, cfg.hue) * (2.0 * math.pi),
+        "noise": u(0.0, cfg.noise),
+    }
+
+
+_LUMA = (0.299, 0.587, 0.114)
+_RGB_TO_YIQ = ((0.299, 0.587, 0.114), (0.595716, -0.274453, -0.321263), (0.211456, -0.522591, 0.311135))
+
+
+def _colour_matrices(params: dict[str, Tensor], device, dtype) -> Tensor:
+    """Per-image 3x3 RGB matrices for saturation, then hue (a rotation of the chroma plane in YIQ)."""
+    n = params["saturation"].shape[0]
+    w = torch.tensor(_LUMA, device=device, dtype=torch.float64)
+    eye = torch.eye(3, device=device, dtype=torch.float64)
+    s = params["saturation"].to(device, torch.float64).view(n, 1, 1)
+    sat = s * eye + (1 - s) * torch.ones(3, 1, device=device, dtype=torch.float64) * w  # gray + s (x - gray)
+    t = torch.tensor(_RGB_TO_YIQ, device=device, dtype=torch.float64)
+    th = params["hue"].to(device, torch.float64)
+    c, si = torch.cos(th), torch.sin(th)
+    rot = eye.repeat(n, 1, 1)
+    rot[:, 1, 1], rot[:, 1, 2], rot[:, 2, 1], rot[:, 2, 2] = c, -si, si, c
+    hue = torch.linalg.inv(t) @ rot @ t
+    return (hue @ sat).to(dtype)
+
+
+def apply_photometric(img: Tensor, params: dict[str, Tensor], gen: torch.Generator | None = None) -> Tensor:
+    """Apply per-image photometric parameters (from :func:`sample_photometric`) to ``(B, 3, H, W)`` in [0, 1].
+
+    Order: saturation (blend with the luma), hue (rotation of the chroma plane in YIQ space, angle in
+    radians), contrast (about the image's mean luma), brightness (additive), then Gaussian noise of the
+    given sigma (drawn from ``gen``, independently per image; skipped if ``gen`` is None); clamped to [0, 1].
+    The colour steps are linear, so they are applied as one 3x3 matrix per image.
+    """
+    x = img.clamp(0, 1)
+    n = x.shape[0]
+    m = _colour_matrices(params, x.device, x.dtype)
+    x = torch.einsum("bij,bjhw->bihw", m, x)
+    luma = torch.tensor(_LUMA, device=x.device, dtype=x.dtype).view(1, 3, 1, 1)
+    mean = (x * luma).sum(dim=1, keepdim=True).mean(dim=(2, 3), keepdim=True)
+    x = (x - mean) * params["contrast"].to(x).view(n, 1, 1, 1) + mean
+    x = x + params["brightness"].to(x).view(n, 1, 1, 1)
+    if gen is not None:
+        sigma = params["noise"].to(x).view(n, 1, 1, 1)
+        noise = torch.randn(x.shape, generator=gen, device=gen.device, dtype=torch.float32).to(x)
+        x = x + sigma * noise
+    return x.clamp(0, 1)
+
+
+def _to_float(frames: Tensor) -> Tensor:
+    if frames.ndim != 4 or frames.shape[1] != 3:
+        raise ValueError(f"frames must be (B, 3, H, W), got {tuple(frames.shape)}")
+    if frames.dtype == torch.uint8:
+        return frames.float() / 255.0
+    if not torch.is_floating_point(frames):
+        raise ValueError(f"frames must be uint8 or float in [0, 1], got {frames.dtype}")
+    return frames.float()
+
+
+def _sample_on(canvas: Tensor, H: Tensor, out_size: Size) -> Tensor:
+    """``out(q) = canvas(H q)`` for ``q`` on the ``out_size`` pixel grid (bilinear, pixel centres at integers).
+
+    The sampling positions are computed in float64 and then normalised for ``grid_sample(align_corners=True)``.
+    """
+    b, _, hc, wc = canvas.shape
+    h, w = int(out_size[0]), int(out_size[1])
+    H = H.to(torch.float64).view(b, 3, 3, 1, 1)
+    xs = torch.arange(w, device=canvas.device, dtype=torch.float64).view(1, 1, w)
+    ys = torch.arange(h, device=canvas.device, dtype=torch.float64).view(1, h, 1)
+    den = H[:, 2, 0] * xs + H[:, 2, 1] * ys + H[:, 2, 2]
+    px = (H[:, 0, 0] * xs + H[:, 0, 1] * ys + H[:, 0, 2]) / den
+    py = (H[:, 1, 0] * xs + H[:, 1, 1] * ys + H[:, 1, 2]) / den
+    g = torch.stack([px * (2.0 / (wc - 1)) - 1.0, py * (2.0 / (hc - 1)) - 1.0], dim=-1).to(canvas.dtype)
+    return F.grid_sample(canvas, g, mode="bilinear", padding_mode="zeros", align_corners=True)
+
+
+def make_batch(frames_a: Tensor, frames_b: Tensor, generator: torch.Generator,
+               config: PairSynthesisConfig | None = None, *, return_params: bool = False):
+    """Synthesise a batch of training pairs with known camera motion.
+
+    Args:
+        frames_a, frames_b: ``(B, 3, H, W)`` uint8 or float in [0, 1], two frames of a still-camera clip
+            (any size; resized to the canvas). All work happens on their device.
+        generator: ``torch.Generator`` (on any device) for every random draw.
+        config: :class:`PairSynthesisConfig` (default: 240x320, rho 48, flips, photometric augmentation).
+        return_params: also return a dict of what was drawn (``tl``, ``delta``, ``hflip``, ``vflip``,
+            ``photometric``).
+
+    Returns:
+        ``(img_a, img_b, duv)``: ``(B, 3, h, w)`` float in [0, 1] at ``config.out_size`` and ``duv``
+        ``(B, 4, 2)`` float32, the motion from ``img_a`` to ``img_b`` (``endomotion-duv-xy-v1``);
+        ``(img_a, img_b, duv, params)`` with ``return_params``.
+    """
+    cfg = config or PairSynthesisConfig()
+    a, b = _to_float(frames_a), _to_float(frames_b)
+    if a.shape != b.shape:
+        raise ValueError(f"frames_a {tuple(a.shape)} and frames_b {tuple(b.shape)} differ in shape")
+    n, device = a.shape[0], a.device
+    out_size = (int(cfg.out_size[0]), int(cfg.out_size[1]))
+
+    # 1. flips (the same for both frames of a pair), then the canvas
+    hf = _uniform((n,), generator, device, dtype=torch.float32) < cfg.hflip
+    vf = _uniform((n,), generator, device, dtype=torch.float32) < cfg.vflip
+    ab = torch.cat([a, b])
+    hf2, vf2 = torch.cat([hf, hf]).view(-1, 1, 1, 1), torch.cat([vf, vf]).view(-1, 1, 1, 1)
+    if hf.any():
+        ab = torch.where(hf2, ab.flip(-1), ab)
+    if vf.any():
+        ab = torch.where(vf2, ab.flip(-2), ab)
+    canvas_size = cfg.canvas_size()
+    if tuple(ab.shape[-2:]) != canvas_size:
+        shrink = ab.shape[-2] > canvas_size[0] or ab.shape[-1] > canvas_size[1]
+        ab = F.interpolate(ab, size=canvas_size, mode="bilinear", align_corners=False, antialias=shrink)
+
+    # 2. windows and perturbations
+    tl, delta = sample_quads(n, canvas_size, out_size, cfg.rho_xy(), generator, device=device,
+                             max_rounds=cfg.max_rounds)
+    corners = image_corners(out_size, dtype=torch.float64, device=device).expand(n, 4, 2)
+    T = torch.eye(3, dtype=torch.float64, device=device).repeat(n, 1, 1)
+    T[:, :2, 2] = tl                                                   # window pixel -> canvas pixel
+    Hb = get_perspective_transform(corners, tl[:, None, :] + corners + delta)  # img_b pixel -> canvas pixel
+
+    # 3. sample both (img_a on the window, img_b on the perturbed quadrilateral)
+    both = _sample_on(ab, torch.cat([T, Hb]), out_size)
+    img_a, img_b = both[:n], both[n:]
+
+    # 4. photometric augmentation, one draw per pair
+    params = {"tl": tl, "delta": delta, "hflip": hf, "vflip": vf, "photometric": None}
+    if cfg.photometric is not None:
+        p = sample_photometric(n, cfg.photometric, generator, device=device)
+        both = {k: torch.cat([v, v]) for k, v in p.items()}
+        ab2 = apply_photometric(torch.cat([img_a, img_b]), both, generator)
+        img_a, img_b = ab2[:n], ab2[n:]
+        params["photometric"] = p
+    duv = delta.to(torch.float32)
+    if return_params:
+        return img_a, img_b, duv, params
+    return img_a, img_b, duv
+
+
+# ------------------------------------------------------------------------------------------------ segments
+def _open_db(db: FrameStore | str | os.PathLike) -> FrameStore:
+    return db if isinstance(db, FrameStore) else FrameStore(db)
+
+
+def validate_segments(db: FrameStore | str | os.PathLike, segments, *, where: str = "segments") -> list[Segment]:
+    """Check ``(video, start, end)`` segments against a frame store; return them as a list of tuples.
+
+    Raises:
+        EndomotionError: a video not in the store, ``start > end`` or a frame outside the video.
+    """
+    store = _open_db(db)
+    out: list[Segment] = []
+    for i, seg in enumerate(segments):
+        try:
+            video, start, end = seg
+            start, end = int(start), int(end)
+        except (TypeError, ValueError):
+            raise EndomotionError(f"{where}: segment {i} is not (video, start_frame, end_frame): {seg!r}") from None
+        video = str(video)
+        if video not in store:
+            raise EndomotionError(f"{where}: segment {i}: video {video!r} is not in the database {store.root}")
+        n = store.num_frames(video)
+        if start < 0 or end < start or end >= n:
+            raise EndomotionError(f"{where}: segment {i}: frames {start}..{end} outside {video!r} "
+                                  f"(0..{n - 1}, end inclusive)")
+        out.append((video, start, end))
+    return out
+
+
+def read_segments_csv(path: str | os.PathLike, db: FrameStore | str | os.PathLike | None = None) -> list[Segment]:
+    """Still segments from a CSV with columns ``video,start_frame,end_frame`` (``end_frame`` inclusive).
+
+    Other columns are ignored. With ``db``, segments are checked against the frame store.
+
+    Raises:
+        EndomotionError: missing file, missing columns, non-integer frames, segments outside the database.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise EndomotionError(f"{p}: no such segments file")
+    need = ("video", "start_frame", "end_frame")
+    with open(p, newline="", encoding="utf-8") as f:
+        reader = csv.DictReader(f)
+        cols = [c.strip() for c in (reader.fieldnames or [])]
+        missing = [c for c in need if c not in cols]
+        if missing:
+            raise EndomotionError(f"{p}: missing column(s) {', '.join(missing)} (need {','.join(need)})")
+        reader.fieldnames = cols
+        segs = []
+        for line, row in enumerate(reader, start=2):
+            try:
+                segs.append((str(row["video"]).strip(), int(str(row["start_frame"]).strip()),
+                             int(str(row["end_frame"]).strip())))
+            except (TypeError, ValueError):
+                raise EndomotionError(f"{p}:{line}: start_frame/end_frame must be integers, got "
+                                      f"{row.get('start_frame')!r}, {row.get('end_frame')!r}") from None
+    if db is not None:
+        return validate_segments(db, segs, where=str(p))
+    for i, (v, s, e) in enumerate(segs):
+        if s < 0 or e < s:
+            raise EndomotionError(f"{p}: segment {i} ({v}): bad frame range {s}..{e}")
+    return segs
+
+
+def still_segments_from_db(db: FrameStore | str | os.PathLike, split: str | None = None) -> list[Segment]:
+    """Whole videos whose manifest entry says ``extra["synth"]["camera"] == "still"`` (optionally of one split)."""
+    store = _open_db(db)
+    out = []
+    for e in store.videos(split):
+        synth = e.extra.get("synth", {}) if isinstance(e.extra, dict) else {}
+        if isinstance(synth, dict) and synth.get("camera") == "still" and e.frames > 0:
+            out.append((e.id, 0, e.frames - 1))
+    return out
+
+
+def split_segments(segments: list[Segment], val_fraction: float) -> tuple[list[Segment], list[Segment]]:
+    """Hold out the last ``val_fraction`` of each segment's frames for validation (a temporal split).
+
+    A segment too short to give both parts at least 2 frames stays whole in the training set; if that leaves
+    no validation frames at all (and ``val_fraction > 0``), the tail of the longest segment is held out anyway.
+    """
+    if not 0.0 <= val_fraction < 1.0:
+        raise ValueError(f"val_fraction must be in [0, 1), got {val_fraction}")
+    train, val = [], []
+    for v, s, e in segments:
+        n = e - s + 1
+        k = int(round(n * val_fraction))
+        if val_fraction > 0 and k >= 2 and n - k >= 2:
+            train.append((v, s, e - k))
+            val.append((v, e - k + 1, e))
+        else:
+            train.append((v, s, e))
+    if val_fraction > 0 and not val and segments:
+        i = max(range(len(segments)), key=lambda j: segments[j][2] - segments[j][1])
+        v, s, e = segments[i]
+        n = e - s + 1
+        k = max(1, min(n - 1, int(math.ceil(n * val_fraction)))) if n > 1 else 0
+        if k:
+            train[i] = (v, s, e - k)
+            val.append((v, e - k + 1, e))
+        else:
+            val.append((v, s, e))
+    return train, val
+
+
+# ------------------------------------------------------------------------------------------------ dataset
+class StillPairDataset(torch.utils.data.Dataset):
+    """uint8 frame pairs ``(2, 3, H, W)`` from still-camera segments of a frame store.
+
+    Item ``key`` (any non-negative int) is a deterministic function of ``(seed, key)``: a segment chosen in
+    proportion to its length, a first frame, a gap of ``1..max_gap`` frames (within the segment; 0 for a
+    one-frame segment) and a random order of the two. ``len()`` is the number of frames in the segments;
+    :class:`PairSampler` draws fresh keys each epoch. The store is reopened in each worker process.
+
+    Args:
+        db: frame store or its path.
+        segments: ``(video, start, end)`` with ``end`` inclusive (checked against the store).
+        max_gap: the two frames are at most this many frames apart (the paper samples within 25 frames).
+        seed: dataset seed.
+    """
+
+    def __init__(self, db: FrameStore | str | os.PathLike, segments: list[Segment], *, max_gap: int = 25,
+                 seed: int = 0):
+        self.db = _open_db(db)
+        self.segments = validate_segments(self.db, segments)
+        if not self.segments:
+            raise EndomotionError("no still segments to sample training pairs from")
+        if max_gap < 1:
+            raise ValueError(f"max_gap must be >= 1, got {max_gap}")
+        self.max_gap = int(max_gap)
+        self.seed = int(seed)
+        self._lengths = np.array([e - s + 1 for _, s, e in self.segments], dtype=np.int64)
+        self._cum = np.cumsum(self._lengths)
+
+    def __len__(self) -> int:
+        return int(self._cum[-1])
+
+    def pair_indices(self, key: int) -> tuple[str, int, int]:
+        """``(video, frame_1, frame_2)`` of item ``key``."""
+        rng = np.random.default_rng([self.seed, int(key)])
+        pos = int(rng.integers(0, self._cum[-1]))
+        i = int(np.searchsorted(self._cum, pos, side="right"))
+        video, s, e = self.segments[i]
+        n = e - s + 1
+        gmax = min(self.max_gap, n - 1)
+        gap = int(rng.integers(1, gmax + 1)) if gmax >= 1 else 0
+        first = s + int(rng.integers(0, n - gap))
+        f1, f2 = first, first + gap
+        if rng.random() < 0.5:
+            f1, f2 = f2, f1
+        return video, f1, f2
+
+    def __getitem__(self, key: int) -> Tensor:
+        video, f1, f2 = self.pair_indices(int(key))
+        frames = self.db.read(video, [f1, f2])                      # (2, H, W, 3) uint8
+        return torch.from_numpy(np.ascontiguousarray(frames.transpose(0, 3, 1, 2)))
+
+
+class PairSampler(torch.utils.data.Sampler):
+    """Yields ``num_samples`` random dataset keys per epoch, a function of ``(seed, epoch, rank)``.
+
+    Each rank of a distributed run gets its own keys (pass ``rank``/``world_size``); ``set_epoch`` (called by
+    Lightning) changes the draw, ``fixed=True`` keeps the same keys every epoch (validation).
+    """
+
+    def __init__(self, num_samples: int, *, seed: int = 0, rank: int = 0, world_size: int = 1, fixed: bool = False):
+        self.num_samples = int(num_samples)
+        self.seed, self.rank, self.world_size = int(seed), int(rank), int(world_size)
+        self.fixed = bool(fixed)
+        self.epoch = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+
+    def __len__(self) -> int:
+        return self.num_samples
+
+    def __iter__(self):
+        epoch = 0 if self.fixed else self.epoch
+        rng = np.random.default_rng([self.seed, epoch, self.rank, self.world_size])
+        return iter(rng.integers(0, 2**62, size=self.num_samples).tolist())

@@ -1,0 +1,282 @@
+"""Synthetic homography pairs: exactness of the target motion, rejection sampling, augmentation, datasets."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+
+from endomotion.errors import EndomotionError
+from endomotion.estimation.homography_data import (
+    PairSampler,
+    PairSynthesisConfig,
+    PhotometricConfig,
+    StillPairDataset,
+    apply_photometric,
+    make_batch,
+    read_segments_csv,
+    sample_photometric,
+    sample_quads,
+    split_segments,
+    still_segments_from_db,
+    validate_segments,
+)
+from endomotion.geometry import duv_to_homography, image_corners, invert_duv, warp_to_reference
+from endomotion.io.store import FrameStore, FrameWriter, VideoEntry
+
+SHARED_DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
+
+
+def smooth_frames(n: int, size=(240, 320), seed: int = 0) -> np.ndarray:
+    """Random smooth uint8 RGB frames (T, H, W, 3)."""
+    g = torch.Generator().manual_seed(seed)
+    low = torch.rand(n, 3, 6, 8, generator=g)
+    img = F.interpolate(low, size=size, mode="bicubic", align_corners=False).clamp(0, 1)
+    return (img * 255).round().to(torch.uint8).permute(0, 2, 3, 1).numpy().copy()
+
+
+def scene_frames(n: int = 20) -> np.ndarray:
+    p = SHARED_DATA / "endo_crops_240x320.npy"
+    if p.is_file():
+        return np.load(p)[:n]
+    return smooth_frames(n)
+
+
+def make_db(root: Path, videos: dict[str, tuple[np.ndarray, dict]]) -> Path:
+    """A frame store with ``{id: (frames, extra)}``."""
+    entries = []
+    for vid, (frames, extra) in videos.items():
+        with FrameWriter(root / "frames" / f"{vid}.jpgs") as w:
+            for f in frames:
+                w.append(f)
+        entries.append(VideoEntry(vid, "", 25.0, len(frames), extra=extra))
+    FrameStore.write_manifest(root, entries)
+    return root
+
+
+def to_tensor(frames: np.ndarray) -> torch.Tensor:
+    return torch.from_numpy(frames).permute(0, 3, 1, 2).contiguous()
+
+
+def ramp_canvas(n: int, canvas: tuple[int, int]) -> torch.Tensor:
+    """Frames whose channels are x/(Wc-1), y/(Hc-1), 0.5: bilinear sampling of them is exact."""
+    hc, wc = canvas
+    ys, xs = torch.meshgrid(torch.arange(hc, dtype=torch.float32), torch.arange(wc, dtype=torch.float32), indexing="ij")
+    img = torch.stack([xs / (wc - 1), ys / (hc - 1), torch.full_like(xs, 0.5)])
+    return img.expand(n, 3, hc, wc).contiguous()
+
+
+# ------------------------------------------------------------------------------------------------ exactness
+def test_target_is_exact_motion_on_coordinate_images():
+    cfg = PairSynthesisConfig(out_size=(60, 80), rho=48, hflip=0, vflip=0, photometric=None)
+    hc, wc = cfg.canvas_size()
+    frames = ramp_canvas(16, (hc, wc))
+    a, b, duv, p = make_batch(frames, frames, torch.Generator().manual_seed(1), cfg, return_params=True)
+    assert a.shape == b.shape == (16, 3, 60, 80) and duv.shape == (16, 4, 2) and duv.dtype == torch.float32
+    scale = torch.tensor([wc - 1, hc - 1]).view(1, 2, 1, 1)
+    pos_a = a[:, :2] * scale                                  # canvas coordinates seen by img_a
+    pos_b = b[:, :2] * scale                                  # canvas coordinates seen by img_b
+    tl = p["tl"].float().view(16, 2, 1, 1)
+    # img_a is the window at tl
+    ys, xs = torch.meshgrid(torch.arange(60.0), torch.arange(80.0), indexing="ij")
+    q = torch.stack([xs, ys])
+    assert torch.allclose(pos_a - tl, q.expand_as(pos_a), atol=2e-3)
+    # img_b's pixel q shows what img_a shows at H_a_from_b(q), H = duv_to_homography(duv): our convention
+    H = duv_to_homography(duv.double(), (60, 80))
+    qh = torch.cat([q, torch.ones(1, 60, 80)]).double().reshape(3, -1)
+    m = H @ qh
+    expect = (m[:, :2] / m[:, 2:]).reshape(16, 2, 60, 80).float()
+    assert torch.allclose(pos_b - tl, expect, atol=5e-3)
+    # the corners of img_b lie at corners + duv in img_a
+    c = image_corners((60, 80)).long()
+    for i, (x, y) in enumerate(c.tolist()):
+        assert torch.allclose((pos_b - tl)[:, :, y, x], c[i].float() + duv[:, i], atol=5e-3)
+
+
+@pytest.mark.parametrize("flip", [0.0, 1.0])
+def test_warp_to_reference_recovers_img_a_when_only_the_camera_moved(flip):
+    frames = to_tensor(scene_frames(4))
+    cfg = PairSynthesisConfig(out_size=(120, 160), hflip=flip, vflip=flip, photometric=None)
+    a, b, duv = make_batch(frames, frames, torch.Generator().manual_seed(3), cfg)
+    assert duv.abs().amax() > 5  # a real motion
+    valid = warp_to_reference(torch.ones_like(b), duv) > 0.999
+    valid &= F.max_pool2d((~valid).float(), 5, 1, 2) == 0   # away from the border of the warped frame
+    assert valid.float().mean() > 0.5
+    err = (warp_to_reference(b, duv) - a).abs()[valid].mean()
+    wrong = (warp_to_reference(b, -duv) - a).abs()[valid].mean()
+    assert err < 0.01, err
+    assert wrong > 5 * err
+    # the reverse motion (exact inverse) brings img_a onto img_b
+    valid_b = warp_to_reference(torch.ones_like(a), invert_duv(duv, (120, 160))) > 0.999
+    valid_b &= F.max_pool2d((~valid_b).float(), 5, 1, 2) == 0
+    err_b = (warp_to_reference(a, invert_duv(duv, (120, 160))) - b).abs()[valid_b].mean()
+    assert err_b < 0.01, err_b
+
+
+def test_make_batch_is_seeded_and_keeps_range():
+    frames = to_tensor(scene_frames(3))
+    cfg = PairSynthesisConfig(out_size=(60, 80))
+    r1 = make_batch(frames, frames.flip(0), torch.Generator().manual_seed(5), cfg)
+    r2 = make_batch(frames, frames.flip(0), torch.Generator().manual_seed(5), cfg)
+    r3 = make_batch(frames, frames.flip(0), torch.Generator().manual_seed(6), cfg)
+    for x, y in zip(r1, r2):
+        assert torch.equal(x, y)
+    assert not torch.equal(r1[2], r3[2])
+    assert r1[0].min() >= 0 and r1[0].max() <= 1 and r1[1].min() >= 0 and r1[1].max() <= 1
+    rx, ry = cfg.rho_xy()
+    assert rx == pytest.approx(12.0) and ry == pytest.approx(12.0)
+    assert (r1[2][..., 0].abs() <= rx).all() and (r1[2][..., 1].abs() <= ry).all()
+
+
+# ------------------------------------------------------------------------------------------------ rejection
+def test_rejection_sampling_keeps_quadrilaterals_inside_the_canvas():
+    canvas, out = (306, 408), (240, 320)
+    g = torch.Generator().manual_seed(0)
+    tl, delta = sample_quads(3000, canvas, out, (48.0, 48.0), g)
+    quad = tl[:, None, :] + image_corners(out, dtype=torch.float64) + delta
+    assert (quad[..., 0] >= 0).all() and (quad[..., 0] <= canvas[1] - 1).all()
+    assert (quad[..., 1] >= 0).all() and (quad[..., 1] <= canvas[0] - 1).all()
+    assert (delta.abs() <= 48).all()
+    assert delta.abs().amax() > 45                      # the whole range is used
+    assert (tl[:, 0] >= 0).all() and (tl[:, 0] <= canvas[1] - out[1]).all()
+    e = quad.roll(-1, dims=1) - quad                    # strictly convex, clockwise on screen
+    f = e.roll(-1, dims=1)
+    assert ((e[..., 0] * f[..., 1] - e[..., 1] * f[..., 0]) > 0).all()
+    # a tight canvas needs many rejections and still succeeds
+    tl2, d2 = sample_quads(200, (250, 330), out, (48.0, 48.0), g)
+    q2 = tl2[:, None, :] + image_corners(out, dtype=torch.float64) + d2
+    assert (q2 >= 0).all() and (q2[..., 0] <= 329).all() and (q2[..., 1] <= 249).all()
+    with pytest.raises(ValueError):
+        sample_quads(4, out, out, (48.0, 48.0), g, max_rounds=3)   # no room to move at all
+    with pytest.raises(ValueError):
+        sample_quads(1, (100, 100), out, (1.0, 1.0), g)
+
+
+# ------------------------------------------------------------------------------------------------ augmentation
+def test_photometric_parameters_are_shared_by_both_frames_of_a_pair():
+    frames = to_tensor(scene_frames(4))
+    photo = PhotometricConfig(brightness=0.2, contrast=0.3, saturation=0.3, hue=0.05, noise=0.0)
+    cfg = PairSynthesisConfig(out_size=(60, 80), rho=0.0, photometric=photo)   # no motion: same window
+    a, b, duv, p = make_batch(frames, frames, torch.Generator().manual_seed(2), cfg, return_params=True)
+    assert torch.equal(duv, torch.zeros_like(duv))
+    assert torch.allclose(a, b, atol=1e-6)                        # identical change on both frames
+    plain = make_batch(frames, frames, torch.Generator().manual_seed(2),
+                       PairSynthesisConfig(out_size=(60, 80), rho=0.0, photometric=None))[0]
+    assert (a - plain).abs().mean() > 0.01                       # and the change did happen
+    for k in ("brightness", "contrast", "saturation", "hue", "noise"):
+        assert p["photometric"][k].shape == (4,)
+        assert p["photometric"][k].unique().numel() == 4 or k == "noise"   # one draw per pair
+    # noise: same sigma, independent realisations
+    noisy = PairSynthesisConfig(out_size=(60, 80), rho=0.0, photometric=PhotometricConfig(0, 0, 0, 0, 0.05))
+    a2, b2, _ = make_batch(frames, frames, torch.Generator().manual_seed(2), noisy)
+    d = (a2 - b2).abs().mean()
+    assert 0.001 < d < 0.1
+
+
+def test_apply_photometric_identity_and_ranges():
+    x = to_tensor(scene_frames(2)).float() / 255
+    ident = {"brightness": torch.zeros(2), "contrast": torch.ones(2), "saturation": torch.ones(2),
+             "hue": torch.zeros(2), "noise": torch.zeros(2)}
+    assert torch.allclose(apply_photometric(x, ident), x, atol=1e-5)
+    gray = dict(ident, saturation=torch.zeros(2))
+    y = apply_photometric(x, gray)
+    assert (y.std(dim=1) < 1e-4).all()                              # saturation 0 gives gray
+    p = sample_photometric(1000, PhotometricConfig(0.1, 0.2, 0.3, 0.25, 0.02), torch.Generator().manual_seed(0))
+    assert p["brightness"].abs().max() <= 0.1 and (p["contrast"] - 1).abs().max() <= 0.2
+    assert (p["saturation"] - 1).abs().max() <= 0.3 and p["hue"].abs().max() <= 0.25 * 2 * np.pi + 1e-6
+    assert p["noise"].min() >= 0 and p["noise"].max() <= 0.02
+
+
+def test_flips_apply_to_both_frames():
+    cfg = PairSynthesisConfig(out_size=(60, 80), rho=0.0, hflip=0.5, vflip=0.5, photometric=None)
+    frames = ramp_canvas(32, cfg.canvas_size())
+    a, b, _, p = make_batch(frames, frames, torch.Generator().manual_seed(4), cfg, return_params=True)
+    assert torch.allclose(a, b, atol=1e-5)
+    assert 0 < p["hflip"].sum() < 32 and 0 < p["vflip"].sum() < 32
+    gx = (a[:, 0, :, -1] - a[:, 0, :, 0]).mean(dim=1)              # x ramp decreases where flipped
+    gy = (a[:, 1, -1, :] - a[:, 1, 0, :]).mean(dim=1)
+    assert torch.equal(gx < 0, p["hflip"]) and torch.equal(gy < 0, p["vflip"])
+
+
+# ------------------------------------------------------------------------------------------------ datasets
+@pytest.fixture()
+def db(tmp_path):
+    frames = scene_frames(20)
+    other = smooth_frames(6, seed=1)
+    return make_db(tmp_path / "db", {"still_a": (frames, {"synth": {"camera": "still"}}),
+                                     "moving": (other, {"synth": {"camera": "policy"}})})
+
+
+def test_still_pair_dataset_and_sampler(db):
+    segs = [("still_a", 2, 15)]
+    ds = StillPairDataset(db, segs, max_gap=5, seed=3)
+    assert len(ds) == 14
+    item = ds[123]
+    assert item.shape == (2, 3, 240, 320) and item.dtype == torch.uint8
+    assert torch.equal(item, ds[123])                              # deterministic per key
+    pairs = [ds.pair_indices(k) for k in range(300)]
+    assert all(v == "still_a" and 2 <= f1 <= 15 and 2 <= f2 <= 15 and 1 <= abs(f1 - f2) <= 5 for v, f1, f2 in pairs)
+    assert any(f1 > f2 for _, f1, f2 in pairs) and any(f1 < f2 for _, f1, f2 in pairs)   # both orders
+    store = FrameStore(db)
+    v, f1, f2 = ds.pair_indices(7)
+    assert torch.equal(ds[7], torch.from_numpy(store.read(v, [f1, f2])).permute(0, 3, 1, 2))
+
+    s = PairSampler(10, seed=1)
+    k0 = list(s)
+    assert len(k0) == 10 and k0 == list(s)
+    s.set_epoch(1)
+    assert list(s) != k0
+    fixed = PairSampler(10, seed=1, fixed=True)
+    fixed.set_epoch(5)
+    assert list(fixed) == k0
+    assert list(PairSampler(10, seed=1, rank=1, world_size=2)) != list(PairSampler(10, seed=1, rank=0, world_size=2))
+
+    loader = torch.utils.data.DataLoader(ds, batch_size=4, sampler=PairSampler(8, seed=0))
+    batch = next(iter(loader))
+    assert batch.shape == (4, 2, 3, 240, 320)
+
+
+def test_one_frame_segment_gives_a_static_pair(db):
+    ds = StillPairDataset(db, [("still_a", 4, 4)])
+    v, f1, f2 = ds.pair_indices(0)
+    assert f1 == f2 == 4
+
+
+def test_segments_from_db_and_csv(db, tmp_path):
+    assert still_segments_from_db(db) == [("still_a", 0, 19)]
+    assert still_segments_from_db(db, split="test") == []
+    csv = tmp_path / "segs.csv"
+    csv.write_text("video,start_frame,end_frame,note\nstill_a,0,9,x\nmoving,1,5,y\n")
+    assert read_segments_csv(csv, db) == [("still_a", 0, 9), ("moving", 1, 5)]
+    assert read_segments_csv(csv) == [("still_a", 0, 9), ("moving", 1, 5)]
+
+    bad = {
+        "missing": None,
+        "cols": "video,start\nstill_a,0\n",
+        "int": "video,start_frame,end_frame\nstill_a,zero,9\n",
+        "video": "video,start_frame,end_frame\nnope,0,9\n",
+        "range": "video,start_frame,end_frame\nstill_a,0,20\n",
+        "order": "video,start_frame,end_frame\nstill_a,9,3\n",
+    }
+    for name, text in bad.items():
+        p = tmp_path / f"{name}.csv"
+        if text is not None:
+            p.write_text(text)
+        with pytest.raises(EndomotionError) as e:
+            read_segments_csv(p, db)
+        assert "\n" not in str(e.value)
+    with pytest.raises(EndomotionError):
+        validate_segments(db, [("still_a", -1, 3)])
+    with pytest.raises(EndomotionError):
+        StillPairDataset(db, [])
+
+
+def test_split_segments():
+    tr, va = split_segments([("a", 0, 99), ("b", 0, 2)], 0.1)
+    assert tr == [("a", 0, 89), ("b", 0, 2)] and va == [("a", 90, 99)]
+    tr, va = split_segments([("a", 0, 9)], 0.1)                   # too short for a split: the tail anyway
+    assert tr == [("a", 0, 8)] and va == [("a", 9, 9)]
+    assert split_segments([("a", 0, 9)], 0.0) == ([("a", 0, 9)], [])
