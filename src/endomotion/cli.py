@@ -132,6 +132,78 @@ def _cuda() -> bool:
     return torch.cuda.is_available()
 
 
+def _overrides(pairs: list[str] | None) -> dict:
+    """``key=value`` pairs (values parsed as YAML: numbers, lists, booleans) -> dict."""
+    import yaml
+
+    out = {}
+    for item in pairs or []:
+        if "=" not in item:
+            raise UsageError(f"--set expects key=value, got {item!r}")
+        k, v = item.split("=", 1)
+        try:
+            out[k.strip()] = yaml.safe_load(v)
+        except yaml.YAMLError:
+            raise UsageError(f"--set {k}: cannot parse value {v!r}") from None
+    return out
+
+
+def cmd_train_estimator(args) -> int:
+    from .config import load_preset
+    from .estimation.train import train_estimator
+
+    options = load_preset(args.preset) if args.preset else {}
+    options.update(_overrides(args.set))
+    if args.out:
+        options["out_dir"] = str(args.out)
+    path = train_estimator(args.db, args.segments, options, command=" ".join(["endomotion", *sys.argv[1:]]))
+    print(f"estimator: {path}")
+    return 0
+
+
+def cmd_segments(args) -> int:
+    from .estimation.segments import find_still_segments, write_segments_csv
+    from .io.motion_table import read_motion_table
+
+    segs = find_still_segments(read_motion_table(args.motion), threshold=args.threshold, min_length=args.min_length)
+    write_segments_csv(args.out, segs)
+    frames = sum(b - a + 1 for _, a, b in segs)
+    print(f"wrote {args.out}: {len(segs)} still segments, {frames} frames")
+    return 0
+
+
+def cmd_bench_estimators(args) -> int:
+    import dataclasses
+    import tempfile
+
+    from .estimation.registry import make_estimator
+    from .evaluation.bench import bench_estimators, format_bench, make_bench_db
+    from .io.atomic import atomic_write_json, atomic_write_text
+    from .utils.progress import RichProgress
+
+    device = args.device or ("cuda" if _cuda() else "cpu")
+    ests = {}
+    for name in args.estimators:
+        if name == "loftr" and not args.loftr_weights:
+            print("note: loftr skipped (give --loftr-weights to include it)", file=sys.stderr)
+            continue
+        w = args.weights if name == "deep" else (args.loftr_weights if name == "loftr" else None)
+        e = make_estimator(name, weights=w, device=device)
+        ests[e.name] = e
+    with tempfile.TemporaryDirectory() as tmp:
+        db = args.db
+        if db is None:
+            with RichProgress() as progress:
+                db = make_bench_db(Path(tmp), seed=args.seed, progress=progress)
+        rows = bench_estimators(db, ests, pairs=args.pairs, seed=args.seed, device=device)
+    table = format_bench(rows)
+    print(table)
+    if args.out:
+        atomic_write_text(args.out / "estimators.md", table + "\n")
+        atomic_write_json(args.out / "estimators.json", [dataclasses.asdict(r) for r in rows])
+    return 0
+
+
 def cmd_stats(args) -> int:
     from .evaluation.stats import format_distribution, motion_distribution, plot_distribution
     from .io.motion_table import read_motion_table
@@ -220,6 +292,37 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--num-nodes", type=_positive_int, default=1)
     s.add_argument("--strategy", default="auto", help="Lightning strategy: auto, ddp, ddp_spawn")
     s.set_defaults(func=cmd_estimate)
+
+    s = sub.add_parser("train-estimator", help="train the deep homography estimator on still-camera clips",
+                       formatter_class=fmt)
+    s.add_argument("db", type=Path)
+    s.add_argument("--segments", help="CSV video,start_frame,end_frame of still-camera segments (end inclusive); "
+                                      "default: the DB's synthetic --camera still videos")
+    s.add_argument("--preset", help="YAML preset: estimator_default, estimator_paper, or a file")
+    s.add_argument("--set", nargs="+", metavar="KEY=VALUE", help="override options, e.g. epochs=5 backbone=resnet18")
+    s.add_argument("--out", type=Path, help="run folder (default: runs/estimator)")
+    s.set_defaults(func=cmd_train_estimator)
+
+    s = sub.add_parser("segments", help="find still-camera segments in a (feature-estimator) motion table -> CSV",
+                       formatter_class=fmt)
+    s.add_argument("motion", type=Path)
+    s.add_argument("--out", type=Path, required=True)
+    s.add_argument("--threshold", type=_positive_float, default=1.0, help="still below this mean corner norm (px)")
+    s.add_argument("--min-length", type=_positive_int, default=25, help="shortest segment (frames)")
+    s.set_defaults(func=cmd_segments)
+
+    s = sub.add_parser("bench-estimators", help="accuracy/speed/memory of the estimators on synthetic ground truth",
+                       formatter_class=fmt)
+    s.add_argument("--db", type=Path, help="a DB with truth.parquet (default: synthesize a small one)")
+    s.add_argument("--estimators", nargs="+", default=["deep", "sift", "magsac", "orb", "loftr"],
+                   choices=["deep", "sift", "magsac", "orb", "loftr"])
+    s.add_argument("--weights", help="deep estimator weights (default: shipped)")
+    s.add_argument("--loftr-weights", help="kornia LoFTR weights (LoFTR is skipped without them)")
+    s.add_argument("--pairs", type=_positive_int, default=200)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--device")
+    s.add_argument("--out", type=Path, help="folder for estimators.md and estimators.json")
+    s.set_defaults(func=cmd_bench_estimators)
 
     s = sub.add_parser("stats", help="motion statistics of a motion table: sigma, class distribution, bar chart",
                        formatter_class=fmt)

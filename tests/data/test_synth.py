@@ -340,6 +340,35 @@ def test_synthesize_resumes(tmp_path):
                            third[0].seed)
 
 
+class _RecordingProgress:
+    """The task/advance interface of endomotion.utils.progress.Progress."""
+
+    def __init__(self):
+        self.tasks, self.advanced = [], 0
+
+    def task(self, description, total=None):
+        self.tasks.append((description, total))
+        return len(self.tasks) - 1
+
+    def advance(self, task, n=1):
+        self.advanced += n
+
+    def update(self, task, *, total=None, description=None):
+        pass
+
+
+def test_progress_interfaces(tmp_path):
+    cfg = SynthConfig(size=(180, 320), n_tools=1)
+    rec = _RecordingProgress()
+    synthesize(tmp_path, videos=2, seconds=0.4, seed=1, config=cfg, progress=rec)
+    assert rec.tasks == [("synthesize synth", 20)] and rec.advanced == 20
+    rec2 = _RecordingProgress()
+    synthesize(tmp_path, videos=2, seconds=0.4, seed=1, config=cfg, progress=rec2)  # all skipped
+    assert rec2.advanced == 20
+    with pytest.raises(TypeError):
+        synthesize(tmp_path / "x", videos=1, seconds=0.4, seed=1, config=cfg, progress=object())
+
+
 def test_config_round_trip_and_errors():
     cfg = SynthConfig(size=SMALL, n_tools=1, texture=["a.png"])
     d = cfg.to_dict()

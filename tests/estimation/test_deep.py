@@ -28,7 +28,7 @@ from endomotion.estimation.deep import (
 )
 from endomotion.estimation.homography_data import PairSynthesisConfig, make_batch
 from endomotion.estimation.train import EstimatorTrainConfig, estimator_loss, train_estimator
-from endomotion.geometry import homography_to_duv, invert_duv, mean_pairwise_distance, rescale_duv
+from endomotion.geometry import homography_to_duv, invert_duv, rescale_duv
 from endomotion.io.store import FrameStore, FrameWriter, VideoEntry
 
 SHARED_DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
@@ -202,6 +202,7 @@ def _trace(module, path):
     return path
 
 
+@pytest.mark.filterwarnings("ignore::FutureWarning")  # torch.jit.trace/load are deprecated in torch 2.x
 def test_authors_torchscript_adapter_converts_to_our_convention(tmp_path):
     zeros, ones = torch.zeros(2, 3, 240, 320), torch.ones(2, 3, 240, 320)
     # pan right by 7 px: their duv is (row, col) = (0, 7) at every corner; ours is (x, y) = (7, 0)
@@ -288,6 +289,7 @@ def test_overfit_one_batch():
 
 
 # ------------------------------------------------------------------------------------------------ training
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")
 def test_train_estimator_tiny_run(tmp_path):
     frames = scene_frames(20)
     db = tmp_path / "db"

@@ -5,7 +5,7 @@ import pytest
 
 from endomotion.errors import VideoError
 from endomotion.fov import CropBox, apply_crop
-from endomotion.io.video import iter_cropped_frames, iter_frames, probe, read_frames, sample_frames, write_video
+from endomotion.io.video import iter_cropped_frames, iter_frames, probe, read_frames, sample_keyframes, write_video
 
 
 def _frames(n=12, h=64, w=96, seed=0):
@@ -54,9 +54,21 @@ class TestProbeAndDecode:
         assert len(a) == len(b) == 12 and a[0].shape == (24, 32, 3)
         assert np.abs(a[4].astype(int) - b[4]).mean() < 4  # YUV-plane path vs full RGB path
 
-    def test_sample_frames_short_clip(self, small_mp4):
-        idx, fr = sample_frames(small_mp4, 3)
-        assert len(idx) == len(fr) >= 1 and fr[0].shape == (64, 96, 3)
+    def test_sample_keyframes(self, small_mp4):
+        idx, fr = sample_keyframes(small_mp4, 3)
+        assert idx[0] == 0 and len(idx) == len(fr) >= 1 and fr[0].shape == (64, 96, 3)
+
+    def test_cropped_with_box_from_first_frames(self, small_mp4):
+        seen = []
+
+        def box(head):
+            seen.append(len(head))
+            return CropBox(0, 0, 96, 64, (32, 48))
+
+        fr = list(iter_cropped_frames(small_mp4, box, lookahead=5))
+        assert seen == [5] and len(fr) == 12  # one pass, no frame lost or repeated
+        ref = list(iter_cropped_frames(small_mp4, CropBox(0, 0, 96, 64, (32, 48))))
+        assert all(np.array_equal(a, b) for a, b in zip(fr, ref))
 
     @pytest.mark.parametrize("suffix", [".avi", ".mkv"])
     def test_other_containers(self, tmp_path, suffix):

@@ -23,7 +23,7 @@ from ..fov.crop import Circle, content_bounds, crop_box_for_circle, full_frame_b
 from ..io.atomic import atomic_path
 from ..io.motion_table import MotionTable, read_motion_table, write_motion_table
 from ..io.store import MANIFEST, FrameStore, FrameWriter, VideoEntry
-from ..io.video import iter_cropped_frames, probe, sample_frames
+from ..io.video import iter_cropped_frames, probe, sample_keyframes
 from ..utils.progress import Progress, as_progress
 from .datasets import AUTOLAPARO_LABELS, DATASETS, discover_videos, find_label_file, read_autolaparo_labels, video_number
 from .splits import assign_splits, read_split_file, split_fractions
@@ -31,6 +31,7 @@ from .splits import assign_splits, read_split_file, split_fractions
 __all__ = ["PrepareConfig", "PrepareReport", "prepare", "CROP_MODES"]
 
 CROP_MODES = ("auto", "circle", "none")
+_MIN_KEYFRAMES = 8  # fewer keyframes than this: detect the circle on the first frames of the single pass
 
 
 @dataclass
@@ -78,11 +79,9 @@ def _sidecar(path: Path) -> dict | None:
     return d.get("endomotion_synth") if isinstance(d, dict) else None
 
 
-def _video_circle(path: Path, samples: int) -> tuple[Circle | None, tuple[int, int, int, int]]:
-    """The video's field-of-view circle from frames sampled over it, and the content bounds."""
+def _circle_and_bounds(frames: list[np.ndarray]) -> tuple[Circle | None, tuple[int, int, int, int]]:
     from ..fov.detect import combine_fits, detect_circle
 
-    _, frames = sample_frames(path, samples)
     circle = combine_fits([detect_circle(f) for f in frames])
     return circle, content_bounds(frames, circle)
 
@@ -91,30 +90,44 @@ def _prepare_one(vid: str, path: Path, out: Path, cfg: PrepareConfig, progress: 
     info = probe(path)
     side = _sidecar(path)
     mode = cfg.crop_mode()
-    circle: Circle | None = None
-    source, bounds = None, None
-    if mode != "none":
-        if side is not None and side.get("circle"):
-            circle, source = Circle.from_dict(side["circle"]), "sidecar"
-        else:
-            circle, bounds = _video_circle(path, cfg.fov_samples)
-            source = "detected" if circle is not None else "none"
-        if circle is None and mode == "circle":
-            raise EndomotionError(f"{path.name}: no field-of-view circle found (use --crop auto or none)")
-    if circle is not None:
-        box = crop_box_for_circle(circle, info.size, out_size=cfg.size, bounds=bounds)
+    known = side.get("circle") if side is not None else None
+    found: dict = {"circle": None, "source": None, "box": None}
+
+    def box_for(frames: list[np.ndarray]):
+        """The crop: the circle from the sidecar (synthetic videos), or detected on ``frames``."""
+        circle, bounds = None, None
+        if mode != "none":
+            if known:
+                circle, found["source"] = Circle.from_dict(known), "sidecar"
+            else:
+                circle, bounds = _circle_and_bounds(frames)
+                found["source"] = "detected" if circle is not None else "none"
+            if circle is None and mode == "circle":
+                raise EndomotionError(f"{path.name}: no field-of-view circle found (use --crop auto or none)")
+        found["circle"] = circle
+        box = (crop_box_for_circle(circle, info.size, out_size=cfg.size, bounds=bounds) if circle is not None
+               else full_frame_box(info.size, cfg.size))
+        found["box"] = box
+        return box
+
+    # Long videos: keyframes spread over the video (cheap, no inter-frame decoding). Short clips have too few
+    # keyframes: the circle is found on the first frames of the single decoding pass instead.
+    keyframes = sample_keyframes(path, cfg.fov_samples)[1] if (mode != "none" and not known) else []
+    if mode != "none" and not known and len(keyframes) < _MIN_KEYFRAMES:
+        box, lookahead = (lambda head: box_for(keyframes + head[::2])), cfg.fov_samples
     else:
-        box = full_frame_box(info.size, cfg.size)
+        box, lookahead = box_for(keyframes), 0
     task = progress.task(f"prepare {vid}", info.frame_count or None)
     with FrameWriter(out / "frames" / f"{vid}.jpgs", quality=cfg.quality) as w:
-        for frame in iter_cropped_frames(path, box):
+        for frame in iter_cropped_frames(path, box, lookahead=lookahead):
             w.append(frame)
             progress.advance(task)
     n = len(w)
     progress.update(task, total=n)
+    circle = found["circle"]
     extra = {"synth": {k: side[k] for k in ("camera", "seed", "version") if k in side}} if side else {}
     return VideoEntry(vid, str(path), info.fps, n, "train", cfg.dataset, info.size,
-                      circle.to_dict() if circle else None, box.to_dict(), source, extra)
+                      circle.to_dict() if circle else None, found["box"].to_dict(), found["source"], extra)
 
 
 def _load_existing(out: Path) -> dict[str, VideoEntry]:

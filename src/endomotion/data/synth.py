@@ -1361,15 +1361,27 @@ def is_complete(out_dir: str | os.PathLike, video_id: str, config: SynthConfig,
             and meta.get("config") == want_cfg)
 
 
-def _progress_fn(progress: Any, total: int) -> Callable[[int], None] | None:
+def _progress_fn(progress: Any, total: int, description: str = "synthesize") -> Callable[[int], None] | None:
+    """``done_frames -> None`` for a callable(done, total), an ``endomotion.utils.progress.Progress``
+    (``task``/``advance``) or a rich ``Progress`` (``add_task``/``update``)."""
     if progress is None:
         return None
+    if hasattr(progress, "task") and hasattr(progress, "advance"):  # endomotion.utils.progress.Progress
+        tid = progress.task(description, total=total)
+        state = [0]
+
+        def advance(done: int) -> None:
+            if done > state[0]:
+                progress.advance(tid, done - state[0])
+                state[0] = done
+
+        return advance
     if hasattr(progress, "add_task") and hasattr(progress, "update"):  # rich.progress.Progress
-        task = progress.add_task("synthesize", total=total)
+        task = progress.add_task(description, total=total)
         return lambda done: progress.update(task, completed=done)
     if callable(progress):
         return lambda done: progress(done, total)
-    raise TypeError("progress must be a callable(done, total) or a rich Progress")
+    raise TypeError("progress must be a callable(done, total), an endomotion Progress or a rich Progress")
 
 
 def synthesize_video(
@@ -1391,7 +1403,8 @@ def synthesize_video(
         config: defaults to :class:`SynthConfig()`.
         seed: the video's seed (the same seed and config give the same video).
         camera_path: scripted camera instead of the policy (see :func:`simulate`).
-        progress: optional ``callable(done_frames, total_frames)`` or a rich ``Progress``.
+        progress: optional ``callable(done_frames, total_frames)``, an ``endomotion.utils.progress.Progress``
+            or a rich ``Progress``.
     """
     config = config or SynthConfig()
     out = Path(out_dir)
@@ -1507,7 +1520,8 @@ def synthesize(
     Args:
         seed: base seed; per-video seeds come from :func:`video_seeds` (different seeds give disjoint videos).
         config: defaults to :class:`SynthConfig()`; ``seconds`` overrides ``config.seconds``.
-        progress: optional ``callable(done_frames, total_frames)`` over all videos, or a rich ``Progress``.
+        progress: optional ``callable(done_frames, total_frames)`` over all videos, an
+            ``endomotion.utils.progress.Progress`` (one task) or a rich ``Progress``.
     """
     if videos < 0:
         raise ConfigError(f"videos must be >= 0, got {videos}")
@@ -1515,7 +1529,7 @@ def synthesize(
     out = Path(out_dir)
     seeds = video_seeds(seed, videos)
     n = config.n_frames
-    tick = _progress_fn(progress, n * videos)
+    tick = _progress_fn(progress, n * videos, f"synthesize {prefix}")
     results: list[SynthVideo] = []
     for k, s in enumerate(seeds):
         vid = f"{prefix}_{k:03d}"

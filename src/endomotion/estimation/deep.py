@@ -32,13 +32,14 @@ from typing import Any
 
 import torch
 import torchvision
+from kornia.geometry.linalg import transform_points
 from kornia.geometry.transform import get_perspective_transform
 from kornia.geometry.transform import resize as kornia_resize
 from torch import Tensor, nn
 
 from .. import WORK_SIZE, __version__
 from ..errors import EndomotionError
-from ..geometry import Size, homography_to_duv, rescale_duv
+from ..geometry import Size, duv_to_homography, homography_to_duv, rescale_duv
 from ..io.atomic import atomic_path
 from .base import EstimatorOutput, check_pair
 
@@ -438,9 +439,6 @@ def authors_duv_to_duv(duv_rc: Tensor, size: Size = AUTHORS_SIZE) -> Tensor:
 
 def duv_to_authors_duv(duv: Tensor, size: Size = AUTHORS_SIZE) -> Tensor:
     """Inverse of :func:`authors_duv_to_duv`: our ``duv`` in the authors' ``(row, col)``, ``W``/``H``-corner form."""
-    from ..geometry import duv_to_homography
-    from kornia.geometry.linalg import transform_points
-
     lead = duv.shape[:-2]
     H = duv_to_homography(duv.reshape(-1, 4, 2).to(torch.float64), size)
     src = _authors_corners_xy(size, device=duv.device).expand(H.shape[0], 4, 2)

@@ -22,15 +22,15 @@ from ..io.motion_table import MotionTable
 __all__ = ["Segment", "find_still_segments", "write_segments_csv", "segment_frame_mask"]
 
 Segment = tuple[str, int, int]
-"""``(video, start_frame, end_frame)``, end exclusive."""
+"""``(video, start_frame, end_frame)``, end inclusive (as :func:`~endomotion.estimation.homography_data.read_segments_csv`)."""
 
 
 def find_still_segments(table: MotionTable, *, threshold: float = 1.0, min_length: int = 25) -> list[Segment]:
     """Runs of frames over which the camera stayed still.
 
     A pair ``(t, t+step)`` counts as still when it is valid and its mean corner norm is below ``threshold``
-    pixels (at 240x320). Consecutive still pairs (``frame`` increasing by 1) cover frames ``[t0, t1+step]``;
-    runs shorter than ``min_length`` frames are dropped. Invalid pairs break runs.
+    pixels (at 240x320). Consecutive still pairs (``frame`` increasing by 1) cover frames ``t0 .. t1+step``
+    (inclusive); runs shorter than ``min_length`` frames are dropped. Invalid pairs break runs.
 
     Args:
         table: motion table with every frame as ``t`` (``estimate`` output, Δc = 1).
@@ -52,8 +52,8 @@ def find_still_segments(table: MotionTable, *, threshold: float = 1.0, min_lengt
             if ok and start is None:
                 start = k
             elif not ok and start is not None:
-                a, b = int(f[start]), int(f[k - 1] + st[k - 1]) + 1
-                if b - a >= min_length:
+                a, b = int(f[start]), int(f[k - 1] + st[k - 1])
+                if b - a + 1 >= min_length:
                     out.append((vid, a, b))
                 start = k if (k < len(rows) and s[k]) else None
     return out
@@ -64,12 +64,12 @@ def segment_frame_mask(segments: list[Segment], video: str, n_frames: int) -> np
     m = np.zeros(n_frames, dtype=bool)
     for v, a, b in segments:
         if v == video:
-            m[max(0, a) : min(n_frames, b)] = True
+            m[max(0, a) : min(n_frames, b + 1)] = True
     return m
 
 
 def write_segments_csv(path: str | Path, segments: list[Segment]) -> None:
-    """Write segments as CSV ``video,start_frame,end_frame`` atomically."""
+    """Write segments as CSV ``video,start_frame,end_frame`` (end inclusive) atomically."""
     if not segments:
         raise EndomotionError("no still segments to write")
     with atomic_path(path) as tmp:

@@ -195,7 +195,8 @@ class EstimatorModule(L.LightningModule):
         self._val_gen = self._gen(2)  # the same validation homographies every epoch
 
     def shared_step(self, batch: Tensor, gen: torch.Generator) -> dict[str, Tensor]:
-        a, b, duv = make_batch(batch[:, 0], batch[:, 1], gen, self.synth)
+        with torch.autocast(batch.device.type, enabled=False):   # pair synthesis in float32/64
+            a, b, duv = make_batch(batch[:, 0], batch[:, 1], gen, self.synth)
         x1, x2 = torch.cat([a, b]), torch.cat([b, a])
         if self.cfg.channels_last:
             x1 = x1.contiguous(memory_format=torch.channels_last)

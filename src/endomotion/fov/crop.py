@@ -155,23 +155,28 @@ def content_bounds(frames: list[np.ndarray], circle: Circle | None = None, *, re
     """
     if not frames:
         raise ValueError("no frames given")
-    m = np.median(np.stack([f.max(axis=2) for f in frames]), axis=0)
-    h, w = m.shape
-    inside = np.ones((h, w), dtype=bool)
+    h, w = frames[0].shape[:2]
+    s = 4 if min(h, w) >= 64 else 1  # work on 4x4 blocks: conservative bounds, 16x less work
+    hs, ws = h // s, w // s
+    pick = frames[:: max(1, len(frames) // 9)][:9]
+    m = np.median(np.stack([cv2.resize(f[: hs * s, : ws * s], (ws, hs), interpolation=cv2.INTER_AREA).max(axis=2)
+                            for f in pick]), axis=0)
+    inside = np.ones((hs, ws), dtype=bool)
     if circle is not None:
-        yy, xx = np.mgrid[:h, :w]
-        inside = (xx - circle.center_x) ** 2 + (yy - circle.center_y) ** 2 <= circle.radius**2
+        yy, xx = np.mgrid[:hs, :ws]
+        inside = ((xx + 0.5) * s - 0.5 - circle.center_x) ** 2 + ((yy + 0.5) * s - 0.5 - circle.center_y) ** 2 <= circle.radius**2
     if not inside.any():
         return (0, 0, w - 1, h - 1)
     ref = float(np.median(m[inside]))
     masked = np.where(inside, m, np.nan)
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows: outside the circle
         rows = np.flatnonzero(np.nanmedian(masked, axis=1) >= relative * ref)
         cols = np.flatnonzero(np.nanmedian(masked, axis=0) >= relative * ref)
     if ref <= 0 or rows.size < 2 or cols.size < 2:
         return (0, 0, w - 1, h - 1)
-    return (int(cols[0]), int(rows[0]), int(cols[-1]), int(rows[-1]))
+    # a block row counts as content only as a whole: keep to its pixels
+    return (int(cols[0] * s), int(rows[0] * s), int(min(w - 1, cols[-1] * s + s - 1)), int(min(h - 1, rows[-1] * s + s - 1)))
 
 
 def _box_inside(x0: int, y0: int, w: int, h: int, cx: float, cy: float, r: float) -> bool:

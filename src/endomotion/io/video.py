@@ -18,7 +18,7 @@ import numpy as np
 from ..errors import VideoError
 from .atomic import atomic_path
 
-__all__ = ["VideoInfo", "probe", "iter_frames", "iter_cropped_frames", "sample_frames", "read_frames", "VideoWriter", "write_video", "VIDEO_SUFFIXES"]
+__all__ = ["VideoInfo", "probe", "iter_frames", "iter_cropped_frames", "sample_keyframes", "read_frames", "VideoWriter", "write_video", "VIDEO_SUFFIXES"]
 
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mpg", ".mpeg", ".mov", ".m4v", ".webm", ".wmv", ".ts")
 
@@ -140,8 +140,8 @@ def iter_frames(
         container.close()
 
 
-def iter_cropped_frames(path: str | os.PathLike, box, *, threads: bool = True) -> Iterator[np.ndarray]:
-    """Decode every frame, crop ``box`` and resize it to ``box.out_size``, as early as possible.
+def iter_cropped_frames(path: str | os.PathLike, box, *, lookahead: int = 0, threads: bool = True) -> Iterator[np.ndarray]:
+    """Decode every frame once, crop ``box`` and resize it to ``box.out_size``, as early as possible.
 
     For ``yuv420p`` streams (nearly all H.264/HEVC surgery videos) the crop and resize happen on the Y, U, V
     planes before colour conversion, so only the small output is converted to RGB; other pixel formats go
@@ -149,43 +149,37 @@ def iter_cropped_frames(path: str | os.PathLike, box, *, threads: bool = True) -
 
     Args:
         box: an object with ``x0, y0, w, h`` (source pixels) and ``out_size`` ``(H, W)``, e.g.
-            :class:`endomotion.fov.crop.CropBox`.
+            :class:`endomotion.fov.crop.CropBox`; or a callable that receives the first ``lookahead`` decoded
+            frames (uint8 RGB, full size) and returns such a box, so a crop found on the video's first
+            frames needs no second decoding pass.
+        lookahead: how many frames to buffer for a callable ``box``.
 
     Yields:
         uint8 RGB ``(out_h, out_w, 3)``.
     """
-    import cv2
-
-    oh, ow = int(box.out_size[0]), int(box.out_size[1])
-    x0, y0, w, h = int(box.x0), int(box.y0), int(box.w), int(box.h)
-    interp = cv2.INTER_AREA if (h > oh and w > ow) else cv2.INTER_LINEAR
     container = _open(path)
     try:
         stream = container.streams.video[0]
         if threads:
             stream.thread_type = "AUTO"
+        decoded = container.decode(stream)
         i = 0
-        yuv = (oh % 2 == 0 and ow % 2 == 0)
         try:
-            for frame in container.decode(stream):
-                if yuv and frame.format.name in ("yuv420p", "yuvj420p") and frame.height % 2 == 0 and frame.width % 2 == 0:
-                    fh, fw = frame.height, frame.width
-                    a = frame.to_ndarray()  # (3/2 H, W): Y, then U and V planes at half resolution
-                    Y = a[:fh]
-                    U = a[fh : fh + fh // 4].reshape(fh // 2, fw // 2)
-                    V = a[fh + fh // 4 :].reshape(fh // 2, fw // 2)
-                    cx0, cy0, cx1, cy1 = x0 // 2, y0 // 2, (x0 + w + 1) // 2, (y0 + h + 1) // 2
-                    out = np.empty((oh * 3 // 2, ow), dtype=np.uint8)
-                    cv2.resize(Y[y0 : y0 + h, x0 : x0 + w], (ow, oh), dst=out[:oh], interpolation=interp)
-                    q = oh * ow // 4
-                    flat = out[oh:].reshape(-1)
-                    flat[:q] = cv2.resize(U[cy0:cy1, cx0:cx1], (ow // 2, oh // 2), interpolation=interp).reshape(-1)
-                    flat[q:] = cv2.resize(V[cy0:cy1, cx0:cx1], (ow // 2, oh // 2), interpolation=interp).reshape(-1)
-                    code = cv2.COLOR_YUV2RGB_I420
-                    yield cv2.cvtColor(out, code)
-                else:
-                    rgb = frame.to_ndarray(format="rgb24")
-                    yield cv2.resize(rgb[y0 : y0 + h, x0 : x0 + w], (ow, oh), interpolation=interp)
+            head: list = []
+            if callable(box):
+                for frame in decoded:
+                    head.append(frame)
+                    if len(head) >= max(1, lookahead):
+                        break
+                if not head:
+                    raise VideoError(f"{path}: no decodable video frame")
+                box = box([f.to_ndarray(format="rgb24") for f in head])
+            crop = _Cropper(box)
+            for frame in head:
+                yield crop(frame)
+                i += 1
+            for frame in decoded:
+                yield crop(frame)
                 i += 1
         except (av.FFmpegError, OSError) as e:
             if i == 0:
@@ -194,14 +188,45 @@ def iter_cropped_frames(path: str | os.PathLike, box, *, threads: bool = True) -
         container.close()
 
 
-def sample_frames(path: str | os.PathLike, count: int, *, min_keyframes: int = 8) -> tuple[list[int], list[np.ndarray]]:
-    """Up to ``count`` frames spread over the video, cheaply: keyframes only (no inter-frame decoding).
+class _Cropper:
+    """Crop + resize of one decoded ``av.VideoFrame`` (on the YUV planes where the format allows)."""
 
-    Where the video has fewer than ``min_keyframes`` keyframes (short clips), the first frames are decoded
-    sequentially instead (every ``stride``-th of the first ``count * stride`` frames).
+    def __init__(self, box):
+        import cv2
+
+        self.cv2 = cv2
+        self.oh, self.ow = int(box.out_size[0]), int(box.out_size[1])
+        self.x0, self.y0, self.w, self.h = int(box.x0), int(box.y0), int(box.w), int(box.h)
+        self.interp = cv2.INTER_AREA if (self.h > self.oh and self.w > self.ow) else cv2.INTER_LINEAR
+        self.yuv_ok = self.oh % 2 == 0 and self.ow % 2 == 0
+
+    def __call__(self, frame) -> np.ndarray:
+        cv2, oh, ow, x0, y0, w, h = self.cv2, self.oh, self.ow, self.x0, self.y0, self.w, self.h
+        if (self.yuv_ok and frame.format.name in ("yuv420p", "yuvj420p")
+                and frame.height % 2 == 0 and frame.width % 2 == 0):
+            fh, fw = frame.height, frame.width
+            a = frame.to_ndarray()  # (3/2 H, W): Y, then the U and V planes at half resolution
+            Y = a[:fh]
+            U = a[fh : fh + fh // 4].reshape(fh // 2, fw // 2)
+            V = a[fh + fh // 4 :].reshape(fh // 2, fw // 2)
+            cx0, cy0, cx1, cy1 = x0 // 2, y0 // 2, (x0 + w + 1) // 2, (y0 + h + 1) // 2
+            out = np.empty((oh * 3 // 2, ow), dtype=np.uint8)
+            cv2.resize(Y[y0 : y0 + h, x0 : x0 + w], (ow, oh), dst=out[:oh], interpolation=self.interp)
+            q = oh * ow // 4
+            flat = out[oh:].reshape(-1)
+            flat[:q] = cv2.resize(U[cy0:cy1, cx0:cx1], (ow // 2, oh // 2), interpolation=self.interp).reshape(-1)
+            flat[q:] = cv2.resize(V[cy0:cy1, cx0:cx1], (ow // 2, oh // 2), interpolation=self.interp).reshape(-1)
+            return cv2.cvtColor(out, cv2.COLOR_YUV2RGB_I420)
+        rgb = frame.to_ndarray(format="rgb24")
+        return cv2.resize(rgb[y0 : y0 + h, x0 : x0 + w], (ow, oh), interpolation=self.interp)
+
+
+def sample_keyframes(path: str | os.PathLike, count: int) -> tuple[list[int], list[np.ndarray]]:
+    """Up to ``count`` keyframes spread over the video, cheaply (inter frames are skipped, not decoded).
 
     Returns:
-        ``(indices, frames)``: source frame indices (estimated from timestamps for keyframes) and uint8 RGB frames.
+        ``(indices, frames)``: source frame indices (from timestamps) and uint8 RGB frames; few or none for
+        short clips with a single GOP.
     """
     with _open(path) as c:
         s = c.streams.video[0]
@@ -212,22 +237,13 @@ def sample_frames(path: str | os.PathLike, count: int, *, min_keyframes: int = 8
         keys: list[tuple[int, object]] = []
         try:
             for frame in c.decode(s):
-                idx = int(round(((frame.pts or 0) - start) * tb * fps))
-                keys.append((idx, frame))
+                keys.append((int(round(((frame.pts or 0) - start) * tb * fps)), frame))
         except (av.FFmpegError, OSError):
             pass
-        if len(keys) >= min_keyframes:
-            pick = np.unique(np.linspace(0, len(keys) - 1, min(count, len(keys))).round().astype(int))
-            return [keys[i][0] for i in pick], [keys[i][1].to_ndarray(format="rgb24") for i in pick]
-    stride = 4
-    idx, frames = [], []
-    for i, f in enumerate(iter_frames(path, stop=count * stride)):
-        if i % stride == 0:
-            idx.append(i)
-            frames.append(f)
-    if not frames:
-        raise VideoError(f"{path}: no decodable video frame")
-    return idx, frames
+        if not keys:
+            return [], []
+        pick = np.unique(np.linspace(0, len(keys) - 1, min(count, len(keys))).round().astype(int))
+        return [keys[i][0] for i in pick], [keys[i][1].to_ndarray(format="rgb24") for i in pick]
 
 
 def read_frames(path: str | os.PathLike, indices: Iterable[int], *, size: tuple[int, int] | None = None) -> np.ndarray:

@@ -1,0 +1,172 @@
+"""Sequences of N recall + M preview frames and the samplers of the imitation-learning stage.
+
+A sequence starting at frame ``s`` holds frames ``s, s+dn, ..., s+(N+M-1)*dn``. Its *target* is the motion from
+the last recall frame ``t = s+(N-1)*dn`` to the first preview frame ``t+dn`` (for ``M > 1`` also on to the
+further preview frames). Starts lie on a grid ``dc`` apart; for training, a random offset in ``[0, dn)`` per
+epoch shifts the grid (:meth:`SequenceIndex.shifted`).
+
+Anchors (the paper's importance sampling) are sequences whose target motion, looked up in an offline motion
+table (``endomotion estimate`` with ``step == dn``), is a real motion: mean corner norm above ``sigma``, with
+``sigma`` computed on the training split only (:func:`sigma_from_table`). The authors' code aligns the anchor
+2*dn off the predicted step and lets test videos into sigma; ``anchor_shift`` reproduces the former if wanted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset, Sampler, WeightedRandomSampler
+
+from ..errors import MotionTableError, UsageError
+from ..geometry import corner_norm
+from ..io.motion_table import MotionTable
+from ..io.store import FrameStore
+
+__all__ = ["SequenceSpec", "SequenceIndex", "SequenceDataset", "sigma_from_table", "anchor_mask", "make_sampler",
+           "SAMPLERS"]
+
+SAMPLERS = ("anchors", "weighted", "uniform")
+
+
+@dataclass(frozen=True)
+class SequenceSpec:
+    """Shape of a sequence (paper defaults)."""
+
+    recall: int = 14     # N
+    preview: int = 1     # M
+    dn: int = 5          # frames between sequence frames
+    dc: int = 5          # frames between sequence starts
+
+    def __post_init__(self):
+        for k in ("recall", "preview", "dn", "dc"):
+            if getattr(self, k) < 1:
+                raise UsageError(f"sequence {k} must be >= 1, got {getattr(self, k)}")
+        if self.recall < 2:
+            raise UsageError("recall N must be >= 2 (the Taylor baselines need past motion)")
+
+    @property
+    def length(self) -> int:
+        """Frames per sequence, ``N + M``."""
+        return self.recall + self.preview
+
+    @property
+    def span(self) -> int:
+        """Source frames covered: ``(N+M-1)*dn + 1``."""
+        return (self.length - 1) * self.dn + 1
+
+    def offsets(self) -> np.ndarray:
+        return np.arange(self.length, dtype=np.int64) * self.dn
+
+    def last_recall(self, start) -> np.ndarray:
+        return np.asarray(start) + (self.recall - 1) * self.dn
+
+
+@dataclass
+class SequenceIndex:
+    """All sequences of some videos: parallel arrays ``video`` (str) and ``start`` (int)."""
+
+    spec: SequenceSpec
+    video: np.ndarray
+    start: np.ndarray
+    frames: dict[str, int]
+
+    @classmethod
+    def build(cls, db: FrameStore, videos: list[str], spec: SequenceSpec, offset: int = 0) -> "SequenceIndex":
+        vs, ss, frames = [], [], {}
+        for v in videos:
+            n = db.num_frames(v)
+            frames[v] = n
+            starts = np.arange(offset, n - spec.span + 1, spec.dc, dtype=np.int64)
+            vs.append(np.full(len(starts), v, dtype=object))
+            ss.append(starts)
+        if not vs or sum(len(s) for s in ss) == 0:
+            longest = max(frames.values(), default=0)
+            raise UsageError(f"no sequences: N+M={spec.length} frames dn={spec.dn} apart span {spec.span} source frames, "
+                             f"but the longest video has {longest}")
+        return cls(spec, np.concatenate(vs), np.concatenate(ss), frames)
+
+    def __len__(self) -> int:
+        return len(self.start)
+
+    def shifted(self, offset: int) -> "SequenceIndex":
+        """The same videos with the start grid shifted by ``offset`` (``0 <= offset < dn``)."""
+        keep = self.start + offset + self.spec.span <= np.array([self.frames[v] for v in self.video])
+        return SequenceIndex(self.spec, self.video[keep], self.start[keep] + offset, self.frames)
+
+    def frame_indices(self, i: int) -> np.ndarray:
+        return self.start[i] + self.spec.offsets()
+
+
+def sigma_from_table(table: MotionTable, videos: list[str]) -> float:
+    """The paper's static threshold: std of the mean corner norm over the valid pairs of ``videos`` (training split)."""
+    m = np.isin(table.video.astype(str), list(videos)) & table.valid
+    if not m.any():
+        raise MotionTableError("the motion table has no valid pairs of the training videos: it does not match the DB")
+    return float(corner_norm(torch.from_numpy(table.duv[m])).std(unbiased=False))
+
+
+def anchor_mask(index: SequenceIndex, table: MotionTable, sigma: float, *, anchor_shift: int = 0) -> np.ndarray:
+    """Bool ``(len(index),)``: the sequence's target pair ``(t, t+dn)`` moves more than ``sigma``.
+
+    ``anchor_shift`` (frames) moves the looked-up pair, only to reproduce the authors' misalignment.
+    """
+    dn = index.spec.dn
+    out = np.zeros(len(index), dtype=bool)
+    if not (table.step == dn).any():
+        raise MotionTableError(f"the motion table has no pairs with step {dn} (its steps: {sorted(set(table.step.tolist()))}); "
+                               f"run `endomotion estimate --step {dn}`")
+    norms = corner_norm(torch.from_numpy(np.nan_to_num(table.duv))).numpy()
+    moving = table.valid & (norms > sigma)
+    for v in np.unique(index.video.astype(str)):
+        rows = np.flatnonzero(index.video == v)
+        t = index.spec.last_recall(index.start[rows]) + anchor_shift
+        hit = table.lookup(v, t, dn)
+        if (hit < 0).all():
+            raise MotionTableError(f"the motion table has no pairs of video {v!r}: it does not match the DB")
+        out[rows] = np.where(hit >= 0, moving[np.maximum(hit, 0)], False)
+    return out
+
+
+class SequenceDataset(Dataset):
+    """Sequences from a frame store. Item: ``{"clip": uint8 (T, 3, H, W), "video": int, "frames": (T,) int64,
+    "anchor": bool}``; ``T = N + M``."""
+
+    def __init__(self, db_root, index: SequenceIndex, anchors: np.ndarray | None = None):
+        self.db = FrameStore(db_root)
+        self.index = index
+        self.anchors = np.zeros(len(index), dtype=bool) if anchors is None else anchors
+        self.video_ids = sorted(set(index.video.astype(str)))
+        self._vid = {v: k for k, v in enumerate(self.video_ids)}
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def __getitem__(self, i: int) -> dict:
+        v = str(self.index.video[i])
+        idx = self.index.frame_indices(i)
+        clip = torch.from_numpy(self.db.read(v, idx)).permute(0, 3, 1, 2).contiguous()
+        return {"clip": clip, "video": self._vid[v], "frames": torch.from_numpy(idx), "anchor": bool(self.anchors[i])}
+
+
+def make_sampler(kind: str, anchors: np.ndarray, *, weight: float = 5.0, num_samples: int | None = None,
+                 seed: int = 0) -> Sampler | list[int]:
+    """Training sampler.
+
+    ``anchors``: only anchor sequences (the paper); ``weighted``: all sequences, anchors drawn ``weight`` times
+    as often (beyond the paper); ``uniform``: all sequences alike.
+    """
+    g = torch.Generator().manual_seed(seed)
+    n = len(anchors)
+    if kind == "anchors":
+        idx = np.flatnonzero(anchors)
+        if idx.size == 0:
+            raise UsageError("no anchor sequences: no target motion exceeds sigma (use --sampler uniform)")
+        return torch.utils.data.SubsetRandomSampler(idx.tolist(), generator=g)
+    if kind == "weighted":
+        w = np.where(anchors, weight, 1.0)
+        return WeightedRandomSampler(torch.from_numpy(w), num_samples or n, replacement=True, generator=g)
+    if kind == "uniform":
+        return torch.utils.data.RandomSampler(range(n), generator=g)
+    raise UsageError(f"unknown sampler {kind!r} (choose from {', '.join(SAMPLERS)})")

@@ -1,0 +1,193 @@
+"""Estimator benchmark: accuracy against exact ground truth, failure rate, speed and memory, all in one run.
+
+On synthetic sequences (camera-assistant policy with moving instruments, and still-camera clips) the
+estimators are compared as in Table 1 of Huber et al. 2022: mean corner error (MPD to the truth) and its
+30/50/70/90 % quantiles, failure rate (pairs an estimator declares invalid), time per pair and per 15-frame
+sequence (14 consecutive pairs), and peak resident memory (and GPU memory where there is one).
+"""
+
+from __future__ import annotations
+
+import gc
+import platform
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..errors import StoreError
+from ..geometry import corner_norm, mean_pairwise_distance
+from ..io.motion_table import read_motion_table
+from ..io.store import FrameStore
+from .. import __version__
+
+__all__ = ["BenchRow", "bench_estimators", "format_bench", "make_bench_db"]
+
+QUANTILES = (0.3, 0.5, 0.7, 0.9)
+
+
+@dataclass
+class BenchRow:
+    estimator: str
+    subset: str
+    n: int
+    mean: float
+    quantiles: dict[str, float]
+    failure_rate: float
+    ms_per_pair: float
+    ms_per_sequence: float
+    peak_rss_mb: float
+    peak_gpu_mb: float | None = None
+    extra: dict = field(default_factory=dict)
+
+
+def _rss_reset() -> None:
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")  # resets the peak resident set size (VmHWM) on Linux
+    except OSError:
+        pass
+
+
+def _rss_peak_mb() -> float:
+    try:
+        for line in open("/proc/self/status"):
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    import resource
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def make_bench_db(out: Path, *, videos: int = 2, still_videos: int = 1, seconds: float = 8.0, seed: int = 1234,
+                  size: tuple[int, int] = (360, 640), progress=None) -> Path:
+    """Synthesize and prepare a small benchmark DB (policy videos with instruments + still-camera videos)."""
+    from ..data.prepare import PrepareConfig, prepare
+    from ..data.synth import SynthConfig, synthesize
+
+    src = out / "videos"
+    synthesize(src, videos=videos, seconds=seconds, seed=seed, config=SynthConfig(size=size, seconds=seconds),
+               prefix="policy", progress=progress)
+    if still_videos:
+        synthesize(src, videos=still_videos, seconds=seconds, seed=seed + 1,
+                   config=SynthConfig(size=size, seconds=seconds, camera="still"), prefix="still", progress=progress)
+    prepare([src], out / "db", PrepareConfig(test_fraction=0.0, val_fraction=0.0), progress=progress)
+    return out / "db"
+
+
+def _pairs(db: FrameStore, truth, step: int, n: int, rng: np.random.Generator, still: bool) -> np.ndarray:
+    """Rows of ``truth`` (step ``step``) from still (``still``) or policy videos, at most ``n``, moving ones first."""
+    vids = [e.id for e in db.videos() if (e.extra.get("synth", {}).get("camera") == "still") == still]
+    rows = np.flatnonzero(np.isin(truth.video.astype(str), vids) & (truth.step == step))
+    if rows.size == 0:
+        return rows
+    if not still:  # favour pairs where the camera really moves (still pairs are reported separately)
+        moving = rows[corner_norm(torch.from_numpy(truth.duv[rows])).numpy() > 0.5]
+        rest = np.setdiff1d(rows, moving)
+        rows = np.concatenate([rng.permutation(moving), rng.permutation(rest)])
+    else:
+        rows = rng.permutation(rows)
+    return np.sort(rows[:n])
+
+
+def _load(db: FrameStore, truth, rows: np.ndarray, step: int) -> tuple[torch.Tensor, torch.Tensor]:
+    a, b = [], []
+    for r in rows:
+        f = db.read(str(truth.video[r]), [int(truth.frame[r]), int(truth.frame[r]) + step])
+        a.append(f[0]); b.append(f[1])
+    to = lambda x: torch.from_numpy(np.stack(x)).permute(0, 3, 1, 2).float().div_(255.0)
+    return to(a), to(b)
+
+
+def _run(est, img_a: torch.Tensor, img_b: torch.Tensor, batch: int):
+    duv, valid = [], []
+    for i in range(0, len(img_a), batch):
+        out = est.estimate(img_a[i : i + batch], img_b[i : i + batch])
+        duv.append(out.duv.float().cpu()); valid.append(out.valid.cpu())
+    return torch.cat(duv), torch.cat(valid)
+
+
+def bench_estimators(db_root: str | Path, estimators: dict[str, object], *, pairs: int = 200, step: int = 5,
+                     seed: int = 0, device: str = "cpu", repeats: int = 1) -> list[BenchRow]:
+    """Benchmark ``estimators`` (name -> Estimator) on a DB with ``truth.parquet``.
+
+    Raises:
+        StoreError: the DB has no ground truth.
+    """
+    db = FrameStore(db_root)
+    tpath = Path(db_root) / "truth.parquet"
+    if not tpath.is_file():
+        raise StoreError(f"{db_root}: no truth.parquet (benchmarks need synthetic videos with ground truth)")
+    truth = read_motion_table(tpath)
+    rng = np.random.default_rng(seed)
+    subsets = {"moving tools": _pairs(db, truth, step, pairs, rng, still=False),
+               "still camera": _pairs(db, truth, step, max(1, pairs // 4), rng, still=True)}
+    # 15-frame sequences: 14 consecutive pairs (t + k*step, t + (k+1)*step)
+    seq_v = next((e.id for e in db.videos() if e.frames > 15 * step), None)
+    rows: list[BenchRow] = []
+    for name, est in estimators.items():
+        is_deep = isinstance(getattr(est, "model", None), torch.nn.Module)
+        batch = 32 if is_deep else 1
+        for subset, sel in subsets.items():
+            if sel.size == 0:
+                continue
+            a, b = _load(db, truth, sel, step)
+            a, b = a.to(device), b.to(device)
+            gt = torch.from_numpy(truth.duv[sel]).float()
+            _run(est, a[:2], b[:2], batch)  # warm-up
+            gc.collect()
+            _rss_reset()
+            if torch.cuda.is_available():
+                torch.cuda.reset_peak_memory_stats()
+                torch.cuda.synchronize()
+            t0 = time.perf_counter()
+            for _ in range(repeats):
+                duv, valid = _run(est, a, b, batch)
+            if torch.cuda.is_available():
+                torch.cuda.synchronize()
+            per_pair = (time.perf_counter() - t0) / (repeats * len(sel)) * 1e3
+            err = mean_pairwise_distance(duv[valid], gt[valid]).numpy() if valid.any() else np.array([np.nan])
+            seq_ms = float("nan")
+            if seq_v is not None:
+                fr = torch.from_numpy(db.read(seq_v, np.arange(15) * step)).permute(0, 3, 1, 2).float().div_(255).to(device)
+                t1 = time.perf_counter()
+                _run(est, fr[:-1], fr[1:], 32 if is_deep else 1)
+                if torch.cuda.is_available():
+                    torch.cuda.synchronize()
+                seq_ms = (time.perf_counter() - t1) * 1e3
+            rows.append(BenchRow(
+                name, subset, int(len(sel)), float(np.mean(err)),
+                {f"q{int(q * 100)}": float(np.quantile(err, q)) for q in QUANTILES},
+                float(1 - valid.float().mean()), per_pair, seq_ms, _rss_peak_mb(),
+                torch.cuda.max_memory_allocated() / 2**20 if torch.cuda.is_available() else None))
+    return rows
+
+
+def machine_line() -> str:
+    try:
+        cpu = next(l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name"))
+    except (OSError, StopIteration):
+        cpu = platform.processor() or platform.machine()
+    import os
+    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else "no GPU"
+    return (f"{cpu}, {os.cpu_count()} cores, {gpu}; torch {torch.__version__} ({torch.get_num_threads()} threads), "
+            f"endomotion {__version__}")
+
+
+def format_bench(rows: list[BenchRow]) -> str:
+    """Markdown table (one row per estimator and subset), with speed ratios against SIFT+RANSAC."""
+    base = {r.subset: r.ms_per_pair for r in rows if r.estimator.startswith("sift_ransac")}
+    head = ("| estimator | pairs | subset | mean px | q30 | q50 | q70 | q90 | failed | ms/pair | x SIFT time | "
+            "ms/15-frame seq | peak RSS MB | peak GPU MB |")
+    lines = [f"machine: {machine_line()}", "", head, "|" + "---|" * 14]
+    for r in rows:
+        ratio = base.get(r.subset)
+        lines.append(
+            f"| {r.estimator} | {r.n} | {r.subset} | {r.mean:.2f} | {r.quantiles['q30']:.2f} | {r.quantiles['q50']:.2f} | "
+            f"{r.quantiles['q70']:.2f} | {r.quantiles['q90']:.2f} | {100 * r.failure_rate:.1f} % | {r.ms_per_pair:.1f} | "
+            f"{(r.ms_per_pair / ratio) if ratio else float('nan'):.2f} | {r.ms_per_sequence:.0f} | {r.peak_rss_mb:.0f} | "
+            f"{'-' if r.peak_gpu_mb is None else f'{r.peak_gpu_mb:.0f}'} |")
+    return "\n".join(lines)
