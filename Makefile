@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test install clean
+.PHONY: demo test install clean estimator
 
 $(BIN)/python:
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found (Python >= 3.11 is required)" >&2; exit 1; }
@@ -25,3 +25,12 @@ test: $(STAMP)
 
 clean:
 	rm -rf demo-run .pytest_cache build src/*.egg-info
+
+# Reproduce the shipped estimator checkpoint (src/endomotion/weights/estimator_default.pt); CPU, ~40 min.
+ESTDIR := runs/estimator_default_data
+estimator: $(STAMP)
+	$(BIN)/endomotion synth $(ESTDIR)/videos --videos 6 --seconds 20 --seed 7000 --size 640x360 --camera still --prefix still
+	$(BIN)/endomotion synth $(ESTDIR)/videos --videos 4 --seconds 20 --seed 7100 --size 640x360 --camera still --prefix stilltex --texture ../shared/data/endo_crops_240x320.npy
+	$(BIN)/endomotion prepare $(ESTDIR)/videos --out $(ESTDIR)/db --seed 0
+	$(BIN)/endomotion train-estimator $(ESTDIR)/db --preset estimator_default --out runs/estimator_default
+	mkdir -p src/endomotion/weights && cp runs/estimator_default/estimator.pt src/endomotion/weights/estimator_default.pt

@@ -79,8 +79,8 @@ def _coerce(tp: Any, value: Any, where: str) -> Any:
         return dict(value)
     if tp is float and isinstance(value, (int, float)) and not isinstance(value, bool):
         return float(value)
-    if tp is int and isinstance(value, int) and not isinstance(value, bool):
-        return value
+    if tp is int and isinstance(value, (int, float)) and not isinstance(value, bool) and float(value).is_integer():
+        return int(value)
     if tp is bool and isinstance(value, bool):
         return value
     if tp is str and isinstance(value, str):
@@ -100,7 +100,11 @@ def from_dict(cls: type[T], d: dict, *, where: str | None = None) -> T:
     unknown = sorted(set(d) - names)
     if unknown:
         raise ConfigError(f"{where}: unknown option(s) {', '.join(unknown)} (known: {', '.join(sorted(names))})")
-    return cls(**{k: _coerce(hints[k], v, f"{where}.{k}") for k, v in d.items()})
+    kw = {k: _coerce(hints[k], v, f"{where}.{k}") for k, v in d.items()}
+    try:
+        return cls(**kw)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"{where}: {e}") from None
 
 
 def to_dict(obj) -> dict:
@@ -112,5 +116,7 @@ def to_dict(obj) -> dict:
             return [conv(x) for x in v]
         if isinstance(v, dict):
             return {k: conv(x) for k, x in v.items()}
+        if hasattr(v, "item") and getattr(v, "ndim", None) == 0:  # numpy scalars
+            return v.item()
         return v
     return conv(obj)

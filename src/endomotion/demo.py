@@ -1,12 +1,12 @@
 """``endomotion demo``: the whole pipeline on the embedded default (synthetic laparoscopy), or on your videos.
 
-Stages that exist so far: synthesize -> prepare -> summary. Each stage is resumable: rerunning the demo
-reuses what a previous run finished.
+Stages that exist so far: synthesize -> prepare -> estimate camera motion (shipped deep estimator) ->
+motion statistics (and the estimator's error against the synthetic ground truth) -> summary. Each stage is
+resumable: rerunning the demo reuses what a previous run finished.
 """
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from dataclasses import dataclass
@@ -53,7 +53,7 @@ def run_demo(out: str | Path, *, videos: list[Path] | None = None, seed: int = 0
             inputs = [Path(v) for v in videos]
             split_file = None
         else:
-            _say(f"[1/2] synthesising {cfg.train_videos + cfg.val_videos + cfg.test_videos} laparoscopy videos "
+            _say(f"[1/4] synthesising {cfg.train_videos + cfg.val_videos + cfg.test_videos} laparoscopy videos "
                  f"({cfg.seconds:g} s, {cfg.size[1]}x{cfg.size[0]}) in {out / 'videos'}")
             scfg = SynthConfig(size=cfg.size, fps=cfg.fps, seconds=cfg.seconds)
             splits: dict[str, str] = {}
@@ -66,18 +66,67 @@ def run_demo(out: str | Path, *, videos: list[Path] | None = None, seed: int = 0
             inputs = [out / "videos"]
             timings["synth"] = time.perf_counter() - t0
         t1 = time.perf_counter()
-        _say(f"[2/2] preparing the frame database in {out / 'db'}")
+        _say(f"[2/4] preparing the frame database in {out / 'db'}")
         rep = prepare(inputs, out / "db", PrepareConfig(split_file=str(split_file) if split_file else None),
                       progress=progress)
         timings["prepare"] = time.perf_counter() - t1
+    t2 = time.perf_counter()
+    motion, est_name = _estimate(out / "db")
+    timings["estimate"] = time.perf_counter() - t2
+    stats_summary = _stats(out, motion)
     summary = {"db": str(rep.db), "videos": len(rep.splits), "frames": rep.frames, "splits": rep.splits,
-               "failed": rep.failed, "timings_s": {k: round(v, 2) for k, v in timings.items()},
+               "failed": rep.failed, "estimator": est_name, "motion": str(motion), **stats_summary, "timings_s": {k: round(v, 2) for k, v in timings.items()},
                "total_s": round(time.perf_counter() - t0, 2)}
     atomic_write_json(out / "summary.json", summary)
     counts = {s: sum(1 for v in rep.splits.values() if v == s) for s in ("train", "val", "test")}
     print(f"demo: {len(rep.splits)} videos, {rep.frames} frames in {rep.db} "
           f"(train {counts['train']}, val {counts['val']}, test {counts['test']}); "
           f"{summary['total_s']:.0f} s. Summary: {out / 'summary.json'}")
+    if "estimator_vs_truth" in summary:
+        e = summary["estimator_vs_truth"]
+        print(f"estimator {est_name} vs ground truth: MPD mean {e['mean']:.2f} px, 90 % quantile {e['q90']:.2f} px "
+              f"over {e['n']} pairs")
+    print(f"motion: {100 * summary['static_fraction']:.1f} % static (sigma {summary['sigma']:.2f} px); "
+          f"chart {out / 'motion_stats.png'}")
     for vid, why in rep.failed.items():
         print(f"failed: {vid}: {why}", file=sys.stderr)
     return 0
+
+
+def _estimate(db: Path) -> tuple[Path, str]:
+    from .estimation.offline import EstimateConfig, estimate_db
+    from .estimation.registry import default_estimator_path, make_estimator
+
+    name = "deep" if default_estimator_path().is_file() else "sift"
+    if name == "sift":
+        _say("note: no shipped estimator checkpoint found; using SIFT + RANSAC")
+    est = make_estimator(name)
+    out = db / f"motion_{name}_step5.parquet"
+    _say(f"[3/4] estimating camera motion with {est.name} -> {out}")
+    if not out.is_file():
+        estimate_db(db, est, out, EstimateConfig(step=5))
+    return out, est.name
+
+
+def _stats(out: Path, motion: Path) -> dict:
+    import numpy as np
+    import torch
+
+    from .evaluation.stats import format_distribution, motion_distribution, plot_distribution
+    from .geometry import mean_pairwise_distance
+    from .io.motion_table import read_motion_table
+
+    _say("[4/4] motion statistics")
+    table = read_motion_table(motion)
+    stats = motion_distribution(table)
+    plot_distribution(stats, out / "motion_stats.png", title="camera motion (estimated)")
+    print(format_distribution(stats))
+    res = {"sigma": stats.sigma, "static_fraction": stats.fractions.get("static", 0.0)}
+    truth_path = motion.parent / "truth.parquet"
+    if truth_path.is_file():
+        truth = read_motion_table(truth_path)
+        idx = np.concatenate([truth.lookup(v, table.frame[table.video == v], 5) for v in table.videos()])
+        ok = (idx >= 0) & table.valid
+        err = mean_pairwise_distance(torch.from_numpy(table.duv[ok]), torch.from_numpy(truth.duv[idx[ok]])).numpy()
+        res["estimator_vs_truth"] = {"n": int(ok.sum()), "mean": float(err.mean()), "q90": float(np.quantile(err, 0.9))}
+    return res

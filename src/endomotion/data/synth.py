@@ -31,8 +31,6 @@ import math
 import os
 import queue
 import threading
-import types
-import typing
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,6 +41,7 @@ import numpy as np
 import torch
 
 from .. import WORK_SIZE
+from ..config import from_dict, to_dict
 from ..errors import ConfigError, VideoError
 from ..fov.crop import Circle, CropBox, crop_box_for_circle
 from ..geometry import homography_to_duv
@@ -154,9 +153,9 @@ class SynthConfig:
 
     def __post_init__(self) -> None:
         if isinstance(self.policy, dict):
-            self.policy = _from_dict(CameraPolicy, self.policy, "policy")
+            self.policy = from_dict(CameraPolicy, self.policy, where="policy")
         if isinstance(self.tool_motion, dict):
-            self.tool_motion = _from_dict(ToolMotion, self.tool_motion, "tool_motion")
+            self.tool_motion = from_dict(ToolMotion, self.tool_motion, where="tool_motion")
         self.size = (int(self.size[0]), int(self.size[1]))
         self.texture = [str(p) for p in (self.texture or [])]
         if self.size[0] < 64 or self.size[1] < 64:
@@ -181,78 +180,12 @@ class SynthConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (lists instead of tuples), ``from_dict(to_dict())`` round-trips."""
-        return _plain(dataclasses.asdict(self))
+        return to_dict(self)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any] | None) -> "SynthConfig":
         """Build from a plain (YAML/JSON) dict; unknown keys raise :class:`ConfigError`."""
-        return _from_dict(cls, d or {}, "synth")
-
-
-def _plain(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, np.generic):
-        return x.item()
-    return x
-
-
-def _from_dict(cls: type, d: dict[str, Any], where: str):
-    if not isinstance(d, dict):
-        raise ConfigError(f"{where}: expected a mapping, got {type(d).__name__}")
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(d) - set(fields))
-    if unknown:
-        raise ConfigError(f"{where}: unknown key(s) {', '.join(unknown)} (known: {', '.join(fields)})")
-    hints = typing.get_type_hints(cls)
-    kw = {}
-    for k, v in d.items():
-        kw[k] = _coerce(hints[k], v, f"{where}.{k}")
-    try:
-        return cls(**kw)
-    except (TypeError, ValueError) as e:
-        raise ConfigError(f"{where}: {e}") from None
-
-
-def _coerce(tp: Any, v: Any, where: str) -> Any:
-    origin = typing.get_origin(tp)
-    args = typing.get_args(tp)
-    if origin in (typing.Union, types.UnionType):
-        if v is None and type(None) in args:
-            return None
-        for a in args:
-            if a is not type(None):
-                return _coerce(a, v, where)
-    if dataclasses.is_dataclass(tp):
-        return _from_dict(tp, v, where)
-    try:
-        if origin is tuple:
-            if not isinstance(v, (list, tuple)) or len(v) != len(args):
-                raise ConfigError(f"{where}: expected a list of {len(args)} values, got {v!r}")
-            return tuple(_coerce(a, x, where) for a, x in zip(args, v))
-        if origin is list:
-            if not isinstance(v, (list, tuple)):
-                raise ConfigError(f"{where}: expected a list, got {v!r}")
-            return [_coerce(args[0], x, where) for x in v]
-        if tp is bool:
-            if not isinstance(v, bool):
-                raise ConfigError(f"{where}: expected true/false, got {v!r}")
-            return v
-        if tp is int:
-            if isinstance(v, bool) or not float(v).is_integer():
-                raise ConfigError(f"{where}: expected an integer, got {v!r}")
-            return int(v)
-        if tp is float:
-            if isinstance(v, bool):
-                raise ConfigError(f"{where}: expected a number, got {v!r}")
-            return float(v)
-        if tp is str:
-            return str(v)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{where}: cannot read {v!r} as {getattr(tp, '__name__', tp)}") from None
-    return v
+        return from_dict(cls, d or {}, where="synth")
 
 
 # --------------------------------------------------------------------------------------------------------

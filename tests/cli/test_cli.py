@@ -1,0 +1,116 @@
+"""The command line through its entry point: help everywhere, one-line errors with the right exit codes."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from endomotion.cli import build_parser, main
+
+COMMANDS = ["synth", "fov", "prepare", "info", "estimate", "train-estimator", "segments", "stats",
+            "bench-estimators", "demo"]
+
+
+def run(*args):
+    """The installed entry point in a subprocess: what a user sees."""
+    return subprocess.run([sys.executable, "-m", "endomotion", *map(str, args)], capture_output=True, text=True,
+                          timeout=300)
+
+
+class TestHelp:
+    def test_top_level(self):
+        r = run("--help")
+        assert r.returncode == 0
+        for c in COMMANDS:
+            assert c in r.stdout
+
+    @pytest.mark.parametrize("cmd", COMMANDS)
+    def test_every_subcommand(self, cmd, capsys):
+        with pytest.raises(SystemExit) as e:
+            main([cmd, "--help"])
+        assert e.value.code == 0
+        assert "usage: endomotion " + cmd in capsys.readouterr().out
+
+    def test_parser_knows_all(self):
+        p = build_parser()
+        sub = next(a for a in p._actions if a.dest == "command")
+        assert set(COMMANDS) <= set(sub.choices)
+
+
+def one_line_error(r, code):
+    assert r.returncode == code, r.stderr
+    lines = [l for l in r.stderr.strip().splitlines() if l]
+    assert len(lines) >= 1 and "Traceback" not in r.stderr, r.stderr
+    return lines[-1]
+
+
+class TestErrors:
+    def test_usage_error_exit_2(self):
+        assert run("prepare").returncode == 2
+        assert run("synth", "x", "--size", "huge").returncode == 2
+        assert run("synth", "x", "--videos", "0").returncode == 2
+
+    def test_missing_video(self, tmp_path):
+        msg = one_line_error(run("fov", tmp_path / "nope.mp4"), 1)
+        assert msg.startswith("error:") and "no such file" in msg
+
+    def test_not_a_video(self, tmp_path):
+        p = tmp_path / "x.mp4"
+        p.write_text("hello")
+        assert "error:" in one_line_error(run("fov", p), 1)
+
+    def test_prepare_nothing(self, tmp_path):
+        (tmp_path / "in").mkdir()
+        msg = one_line_error(run("prepare", tmp_path / "in", "--out", tmp_path / "db"), 1)
+        assert "no video files" in msg
+
+    def test_info_no_db(self, tmp_path):
+        assert "no such database" in one_line_error(run("info", tmp_path / "db"), 1)
+
+    def test_stats_bad_table(self, tmp_path):
+        p = tmp_path / "m.parquet"
+        p.write_text("not parquet")
+        assert "not a Parquet" in one_line_error(run("stats", p), 1)
+
+    def test_estimate_bad_weights(self, tmp_path):
+        w = tmp_path / "w.pt"
+        w.write_text("junk")
+        (tmp_path / "db").mkdir()
+        r = run("estimate", tmp_path / "db", "--weights", w)
+        assert r.returncode in (1, 2) and "Traceback" not in r.stderr
+
+    def test_loftr_without_weights(self, tmp_path):
+        r = run("estimate", tmp_path, "--estimator", "loftr")
+        assert "--weights" in one_line_error(r, 1)
+
+    def test_debug_shows_traceback(self, tmp_path):
+        r = run("--debug", "fov", tmp_path / "nope.mp4")
+        assert r.returncode != 0 and "Traceback" in r.stderr
+
+
+class TestWork:
+    def test_synth_prepare_info_fov(self, tmp_path):
+        r = run("synth", tmp_path / "v", "--videos", "1", "--seconds", "1", "--size", "320x180")
+        assert r.returncode == 0, r.stderr
+        r = run("fov", tmp_path / "v" / "synth_000.mp4")
+        assert r.returncode == 0, r.stderr
+        c = json.loads(r.stdout)
+        side = json.loads((tmp_path / "v" / "synth_000.json").read_text())["endomotion_synth"]["circle"]
+        assert abs(c["radius"] - side["radius"]) < 3
+        r = run("fov", tmp_path / "v" / "synth_000.mp4", "--per-frame")
+        lines = [json.loads(l) for l in r.stdout.splitlines()]
+        assert len(lines) == 25 and lines[3]["frame"] == 3
+        r = run("prepare", tmp_path / "v", "--out", tmp_path / "db")
+        assert r.returncode == 0, r.stderr
+        assert "1 videos, 25 frames" in r.stdout
+        r = run("info", tmp_path / "db")
+        assert r.returncode == 0 and "synth_000" in r.stdout
+
+    def test_fov_no_circle(self, tmp_path):
+        import numpy as np
+        from endomotion.io.video import write_video
+        rng = np.random.default_rng(0)
+        write_video(tmp_path / "flat.mp4", [np.full((120, 160, 3), 128, np.uint8)] * 3)
+        r = run("fov", tmp_path / "flat.mp4")
+        assert r.returncode == 0 and json.loads(r.stdout) == {"circle": None}
