@@ -26,7 +26,7 @@ test: $(STAMP)
 clean:
 	rm -rf demo-run .pytest_cache build src/*.egg-info
 
-# Reproduce the shipped estimator checkpoint (src/endomotion/weights/estimator_default.pt); CPU, ~40 min.
+# Reproduce the shipped estimator checkpoint (src/endomotion/weights/estimator_default.pt); CPU, ~25 min on 2 idle cores.
 ESTDIR := runs/estimator_default_data
 estimator: $(STAMP)
 	$(BIN)/endomotion synth $(ESTDIR)/videos --videos 6 --seconds 20 --seed 7000 --size 640x360 --camera still --prefix still

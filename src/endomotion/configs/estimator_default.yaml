@@ -5,11 +5,11 @@ backbone: resnet18
 input_size: [120, 160]
 rho: 32.0            # px at 240x320: synthetic camera motions at dn = 5 are mostly below this
 batch_size: 32
-epochs: 12
-steps_per_epoch: 100
+epochs: 8
+steps_per_epoch: 75
 val_steps: 10
 lr: 1.0e-3
-lr_step: 4
+lr_step: 3
 lr_gamma: 0.5
 num_workers: 2
 precision: "32"

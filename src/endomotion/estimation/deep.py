@@ -34,11 +34,11 @@ import torch
 import torchvision
 from kornia.geometry.linalg import transform_points
 from kornia.geometry.transform import get_perspective_transform
-from kornia.geometry.transform import resize as kornia_resize
 from torch import Tensor, nn
 
 from .. import WORK_SIZE, __version__
 from ..errors import EndomotionError
+from ..geometry import resize_images as resize_for_net
 from ..geometry import Size, duv_to_homography, homography_to_duv, rescale_duv
 from ..io.atomic import atomic_path
 from .base import EstimatorOutput, check_pair
@@ -142,18 +142,6 @@ def homography_net50(**kwargs: Any) -> HomographyNet:
 
 
 # ------------------------------------------------------------------------------------------------ estimator
-def resize_for_net(img: Tensor, size: Size) -> Tensor:
-    """Resize ``(B, C, H, W)`` to ``size`` consistently with :func:`endomotion.geometry.rescale_duv`.
-
-    Corner pixels map to corner pixels (``align_corners=True``: ``x' = x (W'-1)/(W-1)``), with a Gaussian
-    anti-aliasing blur when shrinking (kornia's ``resize(antialias=True)``). A no-op at the same size.
-    """
-    if tuple(img.shape[-2:]) == tuple(size):
-        return img
-    return kornia_resize(img, tuple(int(s) for s in size), interpolation="bilinear", align_corners=True,
-                         antialias=True)
-
-
 def _autocast_dtype(amp: str | None) -> torch.dtype | None:
     if amp in (None, "", "none", "32", "fp32"):
         return None
@@ -181,6 +169,15 @@ class _NetRunner:
 
     def _run(self, a: Tensor, b: Tensor) -> Tensor:  # (n, 3, h, w) at input_size on device -> (n, 4, 2)
         raise NotImplementedError
+
+    def to(self, device: str | torch.device) -> "_NetRunner":
+        """Move the network to ``device`` (e.g. where Lightning placed a module that holds this estimator)."""
+        self.device = torch.device(device)
+        for attr in ("model", "module"):
+            net = getattr(self, attr, None)
+            if isinstance(net, (nn.Module, torch.jit.ScriptModule)):
+                net.to(self.device)
+        return self
 
     def _to_ours(self, out: Tensor) -> Tensor:  # net output -> our duv at input_size
         return out

@@ -10,6 +10,7 @@ from .homography import (
     invert_duv,
     rescale_duv,
     rescale_homography,
+    resize_images,
     warp_to_reference,
     warp_to_target,
 )
@@ -28,6 +29,7 @@ __all__ = [
     "mean_pairwise_distance",
     "rescale_duv",
     "rescale_homography",
+    "resize_images",
     "warp_to_reference",
     "warp_to_target",
 ]

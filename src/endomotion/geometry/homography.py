@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import torch
 from kornia.geometry.linalg import transform_points
-from kornia.geometry.transform import get_perspective_transform, warp_perspective
+from kornia.geometry.transform import get_perspective_transform, resize, warp_perspective
 from torch import Tensor
 
 Size = tuple[int, int]
@@ -34,6 +34,7 @@ __all__ = [
     "compose_sequence",
     "warp_to_reference",
     "warp_to_target",
+    "resize_images",
 ]
 
 
@@ -250,3 +251,17 @@ def warp_to_target(img_t: Tensor, duv: Tensor, *, mode: str = "bilinear", paddin
     _check_duv(duv)
     H = duv_to_homography(duv.to(torch.float64), (img_t.shape[-2], img_t.shape[-1]))
     return _warp(img_t, torch.linalg.inv(H), mode, padding_mode)
+
+
+def resize_images(img: Tensor, size: Size) -> Tensor:
+    """Resize ``(..., C, H, W)`` to ``size`` consistently with :func:`rescale_duv`.
+
+    Corner pixels map to corner pixels (``align_corners=True``: ``x' = x (W'-1)/(W-1)``), with a Gaussian
+    anti-aliasing blur when shrinking (kornia's ``resize(antialias=True)``). A no-op at the same size.
+    """
+    if tuple(img.shape[-2:]) == tuple(size):
+        return img
+    lead = img.shape[:-3]
+    flat = img.reshape(-1, *img.shape[-3:])
+    out = resize(flat, (int(size[0]), int(size[1])), interpolation="bilinear", align_corners=True, antialias=True)
+    return out.reshape(*lead, *out.shape[-3:])

@@ -1,1 +1,1 @@
-"""prediction."""
+"""Imitation learning of the next camera motion: predictor, Taylor baselines, loss, training."""

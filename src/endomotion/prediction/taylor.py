@@ -1,0 +1,63 @@
+"""Taylor baselines: extrapolate the past motion.
+
+With the recall motions ``d_1 .. d_K`` (``d_K`` the last, between the last two recall frames):
+
+* O(1): ``d_{K+1} = d_K + Δd_K = 2 d_K - d_{K-1}``
+* O(2): ``d_{K+1} = d_K + Δd_K + Δ²d_K / 2`` with ``Δ²d_K = d_K - 2 d_{K-1} + d_{K-2}``
+
+For ``M > 1`` preview steps the extrapolation is rolled out step by step and the steps are composed, so the
+baselines predict the same cumulative motions as the predictor.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from ..geometry import compose_sequence
+
+__all__ = ["taylor", "taylor_o1", "taylor_o2"]
+
+
+def _step(d: Tensor, order: int) -> Tensor:
+    """Next motion from the history ``d`` ``(B, K, 4, 2)``."""
+    if order == 0:
+        return d[:, -1]
+    d1 = d[:, -1] - d[:, -2]
+    if order == 1:
+        return d[:, -1] + d1
+    d2 = d[:, -1] - 2 * d[:, -2] + d[:, -3]
+    return d[:, -1] + d1 + 0.5 * d2
+
+
+def taylor(recall_duv: Tensor, order: int, steps: int = 1, size: tuple[int, int] = (240, 320)) -> Tensor:
+    """Extrapolated cumulative motions.
+
+    Args:
+        recall_duv: ``(B, K, 4, 2)`` consecutive recall motions (``K >= order + 1``).
+        order: 0 (constant), 1 or 2.
+        steps: M.
+
+    Returns:
+        ``(B, M, 4, 2)``: motion from the last recall frame to preview frame ``k`` (composed for ``k > 1``).
+    """
+    if recall_duv.ndim != 4 or recall_duv.shape[-2:] != (4, 2):
+        raise ValueError(f"recall_duv must be (B, K, 4, 2), got {tuple(recall_duv.shape)}")
+    if recall_duv.shape[1] < order + 1:
+        raise ValueError(f"Taylor O({order}) needs {order + 1} past motions, got {recall_duv.shape[1]}")
+    hist = recall_duv
+    out = []
+    for _ in range(steps):
+        nxt = _step(hist, order)
+        out.append(nxt)
+        hist = torch.cat([hist, nxt[:, None]], dim=1)
+    per_step = torch.stack(out, dim=1)
+    return per_step if steps == 1 else compose_sequence(per_step, size)
+
+
+def taylor_o1(recall_duv: Tensor, steps: int = 1, size: tuple[int, int] = (240, 320)) -> Tensor:
+    return taylor(recall_duv, 1, steps, size)
+
+
+def taylor_o2(recall_duv: Tensor, steps: int = 1, size: tuple[int, int] = (240, 320)) -> Tensor:
+    return taylor(recall_duv, 2, steps, size)
