@@ -161,6 +161,19 @@ def cmd_train_estimator(args) -> int:
     return 0
 
 
+def cmd_train(args) -> int:
+    from .config import load_preset
+    from .prediction.train import train_predictor
+
+    options = load_preset(args.preset)
+    options.update(_overrides(args.set))
+    if args.out:
+        options["out_dir"] = str(args.out)
+    run = train_predictor(args.db, args.motion, options, command=" ".join(["endomotion", *sys.argv[1:]]))
+    print(f"run: {run}  (predictor: {run / 'predictor.pt'})")
+    return 0
+
+
 def cmd_segments(args) -> int:
     from .estimation.segments import find_still_segments, write_segments_csv
     from .io.motion_table import read_motion_table
@@ -303,6 +316,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", type=Path, help="run folder (default: runs/estimator)")
     s.set_defaults(func=cmd_train_estimator)
 
+    s = sub.add_parser("train", help="train the camera-motion predictor (imitation learning)", formatter_class=fmt)
+    s.add_argument("db", type=Path)
+    s.add_argument("--motion", type=Path, required=True, help="offline motion table of the DB (estimate, step = dn)")
+    s.add_argument("--preset", default="cholec80", help="cholec80, heichole, autolaparo, demo, or a YAML file")
+    s.add_argument("--set", nargs="+", metavar="KEY=VALUE", help="override options, e.g. backbone=resnet18 epochs=5")
+    s.add_argument("--out", type=Path, help="run folder (default: runs/predictor)")
+    s.set_defaults(func=cmd_train)
+
     s = sub.add_parser("segments", help="find still-camera segments in a (feature-estimator) motion table -> CSV",
                        formatter_class=fmt)
     s.add_argument("motion", type=Path)
@@ -341,7 +362,19 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _quiet_libraries() -> None:
+    """Keep the terminal for our own output: Lightning's tips and known third-party deprecation notes off."""
+    import logging
+    import warnings
+
+    for name in ("lightning.pytorch", "lightning.fabric", "lightning"):
+        logging.getLogger(name).setLevel(logging.WARNING)
+    warnings.filterwarnings("ignore", message=".*treespec.*")
+    warnings.filterwarnings("ignore", message=".*does not have many workers.*")
+
+
 def main(argv: list[str] | None = None) -> int:
+    _quiet_libraries()
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

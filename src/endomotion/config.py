@@ -53,6 +53,9 @@ def _coerce(tp: Any, value: Any, where: str) -> Any:
         args = [a for a in typing.get_args(tp) if a is not type(None)]
         if value is None:
             return None
+        for a in args:  # an exact type match first: 1.0 stays a float in `int | float`
+            if isinstance(a, type) and type(value) is a:
+                return value
         for a in args:
             try:
                 return _coerce(a, value, where)

@@ -1,0 +1,80 @@
+"""Typed configuration of the imitation-learning stage (``endomotion train``), filled from YAML presets."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from ..data.augment import GeometricConfig, PhotometricConfig
+from ..errors import ConfigError
+
+__all__ = ["PredictorTrainConfig", "TARGETS"]
+
+TARGETS = ("online", "table", "truth")
+
+
+@dataclass
+class PredictorTrainConfig:
+    """Options of :func:`~endomotion.prediction.train.train_predictor` (paper defaults where it has them)."""
+
+    # model
+    backbone: str = "resnet34"                 # resnet18 | resnet34 | resnet50
+    input_size: tuple[int, int] = (240, 320)   # (H, W) the predictor sees (targets stay in 240x320 pixels)
+    # sequences
+    recall: int = 14                           # N recall frames
+    preview: int = 1                           # M preview frames (M > 1: cumulative multi-step targets)
+    dn: int = 5                                # frames between sequence frames
+    dc: int = 5                                # frames between sequence starts
+    random_offset: bool = True                 # shift the start grid by a random offset in [0, dn) each epoch
+    # sampling
+    sampler: str = "anchors"                   # anchors (paper) | weighted | uniform
+    anchor_weight: float = 5.0                 # weighted: anchors drawn this many times as often
+    anchor_shift: int = 0                      # frames; only to reproduce the authors' misalignment (2*dn)
+    samples_per_epoch: int | None = None       # weighted/uniform: sequences per epoch (default: all)
+    # targets
+    targets: str = "online"                    # online (frozen estimator on the augmented frames) | table | truth
+    estimator: str = "deep"                    # online estimator: deep | sift | magsac | orb | loftr
+    estimator_weights: str | None = None       # its weights (deep: default the shipped checkpoint)
+    # loss
+    lam: float = 0.1                           # weight of the motion term
+    lam_sign: float = -1.0                     # -1: loss = MPD - lam * E|pred| (paper's code); +1: + lam
+    # optimisation
+    epochs: int = 80
+    batch_size: int = 64
+    optimizer: str = "adam"                    # adam | adamw
+    lr: float = 2.5e-5
+    weight_decay: float = 0.0
+    milestones: list[int] = field(default_factory=lambda: [50, 75])  # MultiStepLR epochs
+    gamma: float = 0.5                         # MultiStepLR factor
+    # augmentation
+    geometric: GeometricConfig = field(default_factory=GeometricConfig)
+    photometric: PhotometricConfig = field(default_factory=PhotometricConfig)
+    augment: bool = True                       # geometric + photometric augmentation in training
+    # machinery
+    num_workers: int = 4                       # DataLoader workers per device
+    precision: str = "auto"                    # auto: bf16-mixed on a GPU with bf16, else 32
+    accelerator: str = "auto"
+    devices: int | str = "auto"
+    num_nodes: int = 1
+    strategy: str = "auto"                     # DDP across GPUs/nodes: ddp
+    limit_train_batches: float | int = 1.0     # Lightning: fraction or number of batches per epoch
+    limit_val_batches: float | int = 1.0
+    val_every: int = 1                         # validate every n epochs
+    monitor: str = "val/mpd_anchor"            # best checkpoint by this (val/mpd: all sequences)
+    seed: int = 0
+    deterministic: bool = False
+    progress_bar: bool = True
+    out_dir: str = "runs/predictor"
+
+    def __post_init__(self):
+        if self.targets not in TARGETS:
+            raise ConfigError(f"targets must be one of {', '.join(TARGETS)}, got {self.targets!r}")
+        if self.sampler not in ("anchors", "weighted", "uniform"):
+            raise ConfigError(f"sampler must be anchors, weighted or uniform, got {self.sampler!r}")
+        if self.recall < 4:
+            raise ConfigError(f"recall N must be >= 4 (Taylor O(2) needs three past motions), got {self.recall}")
+        if self.preview < 1 or self.dn < 1 or self.dc < 1:
+            raise ConfigError("preview, dn and dc must be >= 1")
+        if self.optimizer not in ("adam", "adamw"):
+            raise ConfigError(f"optimizer must be adam or adamw, got {self.optimizer!r}")
+        if self.lam_sign not in (-1.0, 1.0):
+            raise ConfigError(f"lam_sign must be -1 or +1, got {self.lam_sign}")

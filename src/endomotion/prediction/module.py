@@ -1,0 +1,140 @@
+"""Lightning module of the imitation-learning stage. It only orchestrates: the pure
+:class:`~endomotion.prediction.model.MotionPredictor`, a frozen estimator for the online targets, the
+per-sequence augmentation, the loss and the Taylor baselines, with one shared step for train and val."""
+
+from __future__ import annotations
+
+import lightning as L
+import torch
+from torch import Tensor
+
+from .. import WORK_SIZE
+from ..data.augment import SequenceGeometric, build_photometric, conjugate_duv
+from ..geometry import compose_sequence, mean_pairwise_distance, rescale_duv, resize_images
+from .config import PredictorTrainConfig
+from .loss import prediction_loss
+from .model import MotionPredictor
+from .taylor import taylor
+
+__all__ = ["PredictionModule", "needed_pairs"]
+
+
+def needed_pairs(recall: int, preview: int) -> tuple[int, int]:
+    """First and one-past-last index of the consecutive pairs a step needs: three recall pairs for Taylor
+    O(2) and the ``preview`` target pairs (pair ``k`` is frame ``k`` -> ``k+1`` of the sequence)."""
+    return max(0, recall - 4), recall + preview - 1
+
+
+class PredictionModule(L.LightningModule):
+    """Args:
+        cfg: training configuration. estimator: the frozen online estimator (an
+            :class:`~endomotion.estimation.base.Estimator`), required when ``cfg.targets == "online"``.
+    """
+
+    def __init__(self, cfg: PredictorTrainConfig, estimator=None, sigma: float | None = None):
+        super().__init__()
+        self.cfg = cfg
+        self.model = MotionPredictor(cfg.backbone, cfg.recall, cfg.preview)
+        if cfg.targets == "online" and estimator is None:
+            raise ValueError("targets='online' needs an estimator")
+        self._estimator = [estimator]  # a list: not a submodule, so it stays out of the checkpoint
+        self.geometric = SequenceGeometric(cfg.geometric)
+        self.photometric = build_photometric(cfg.photometric)
+        self.sigma = sigma
+        from ..config import to_dict
+        self.save_hyperparameters({"config": to_dict(cfg), "sigma": sigma})
+
+    @property
+    def estimator(self):
+        return self._estimator[0]
+
+    def _move_estimator(self) -> None:
+        if self.estimator is not None and hasattr(self.estimator, "to"):
+            self.estimator.to(self.device)
+
+    def on_fit_start(self) -> None:
+        self._move_estimator()
+
+    def on_validation_start(self) -> None:
+        self._move_estimator()
+
+    # ---------------------------------------------------------------------------------------------
+    def targets(self, clip: Tensor, A: Tensor, batch: dict) -> tuple[Tensor, Tensor, Tensor]:
+        """Motions of the needed pairs in augmented coordinates: ``(history (B, k, 4, 2), target steps
+        (B, M, 4, 2), valid (B,))``, in pixels at 240x320."""
+        cfg = self.cfg
+        k0, k1 = needed_pairs(cfg.recall, cfg.preview)
+        if cfg.targets == "online":
+            a = clip[:, k0:k1].flatten(0, 1)
+            b = clip[:, k0 + 1 : k1 + 1].flatten(0, 1)
+            out = self.estimator.estimate(a, b)
+            duv = out.duv.clone().view(clip.shape[0], k1 - k0, 4, 2).to(clip.device)
+            valid = out.valid.view(clip.shape[0], k1 - k0).to(clip.device).all(dim=1)
+        else:
+            duv = batch["pair_duv"][:, k0:k1].to(clip.device)
+            valid = batch["pair_valid"][:, k0:k1].all(dim=1)
+            duv = conjugate_duv(torch.nan_to_num(duv), A, WORK_SIZE).float()
+        split = cfg.recall - 1 - k0
+        return duv[:, :split], duv[:, split:], valid
+
+    def forward(self, recall_clip: Tensor) -> Tensor:
+        """Predicted cumulative motions ``(B, M, 4, 2)`` at 240x320 from recall frames ``(B, N, 3, 240, 320)``."""
+        x = resize_images(recall_clip, tuple(self.cfg.input_size))
+        pred = self.model(x)
+        return rescale_duv(pred, tuple(self.cfg.input_size), WORK_SIZE)
+
+    def _step(self, batch: dict, stage: str) -> Tensor:
+        cfg = self.cfg
+        clip = batch["clip"].float().div_(255.0)  # (B, T, 3, 240, 320)
+        b = clip.shape[0]
+        train = stage == "train" and cfg.augment
+        if train:  # seeded per step, so a resumed run draws the same transforms
+            g = torch.Generator().manual_seed(hash((cfg.seed, self.current_epoch, self.global_step, self.global_rank)) % 2**62)
+            A = self.geometric.sample(b, WORK_SIZE, generator=g, device=clip.device)
+            clip = self.geometric.apply(clip, A)
+        else:
+            A = torch.eye(3, dtype=torch.float64, device=clip.device).expand(b, 3, 3)
+        with torch.no_grad():
+            hist, steps, valid = self.targets(clip, A, batch)
+            target = steps if cfg.preview == 1 else compose_sequence(steps, WORK_SIZE)
+        recall = clip[:, : cfg.recall]
+        if train:
+            recall = self.photometric(recall)
+        pred = self(recall)
+        if valid.any():
+            terms = prediction_loss(pred, target, lam=cfg.lam, sign=cfg.lam_sign, mask=valid)
+        else:
+            zero = pred.sum() * 0.0
+            terms = {"loss": zero, "mpd": zero.detach(), "norm": zero.detach()}
+        n = int(valid.sum().clamp(min=1))
+        on_step = stage == "train"
+        kw = dict(on_step=on_step, on_epoch=True, sync_dist=not on_step)
+        self.log_dict({f"{stage}/loss": terms["loss"], f"{stage}/mpd": terms["mpd"], f"{stage}/pred_norm": terms["norm"]},
+                      prog_bar=not on_step, batch_size=n, **kw)
+        with torch.no_grad():
+            o1 = taylor(hist, 1, cfg.preview, WORK_SIZE)
+            o2 = taylor(hist, 2, cfg.preview, WORK_SIZE)
+            per = {"mpd": mean_pairwise_distance(pred, target).mean(1),
+                   "taylor_o1": mean_pairwise_distance(o1, target).mean(1),
+                   "taylor_o2": mean_pairwise_distance(o2, target).mean(1)}
+            if valid.any():
+                self.log_dict({f"{stage}/{k}": v[valid].mean() for k, v in per.items() if k != "mpd"},
+                              batch_size=n, **kw)
+            anchor = batch["anchor"].to(clip.device) & valid
+            if stage != "train" and anchor.any():
+                self.log_dict({f"{stage}/{k}_anchor": v[anchor].mean() for k, v in per.items()},
+                              batch_size=int(anchor.sum()), **kw)
+        return terms["loss"]
+
+    def training_step(self, batch, batch_idx):
+        return self._step(batch, "train")
+
+    def validation_step(self, batch, batch_idx):
+        self._step(batch, "val")
+
+    def configure_optimizers(self):
+        cfg = self.cfg
+        opt_cls = torch.optim.Adam if cfg.optimizer == "adam" else torch.optim.AdamW
+        opt = opt_cls(self.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(cfg.milestones), gamma=cfg.gamma)
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "epoch"}}

@@ -1,0 +1,93 @@
+"""Training of the motion predictor as a plain function (``endomotion train`` calls it; tests call it too)."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import lightning as L
+import torch
+
+from ..config import from_dict, to_dict
+from ..errors import ConfigError
+from ..io.atomic import atomic_write_text
+from .checkpoint import save_predictor
+from .config import PredictorTrainConfig
+from .data import SequenceDataModule
+from .module import PredictionModule
+
+__all__ = ["train_predictor", "resolve_precision"]
+
+
+def resolve_precision(precision: str, accelerator: str) -> str:
+    if precision != "auto":
+        return precision
+    use_gpu = accelerator in ("gpu", "cuda") or (accelerator == "auto" and torch.cuda.is_available())
+    if use_gpu and torch.cuda.is_available() and torch.cuda.is_bf16_supported():
+        return "bf16-mixed"
+    return "16-mixed" if use_gpu else "32"
+
+
+def _estimator(cfg: PredictorTrainConfig):
+    if cfg.targets != "online":
+        return None
+    from ..estimation.registry import make_estimator
+
+    device = "cuda" if (cfg.accelerator in ("auto", "gpu", "cuda") and torch.cuda.is_available()) else "cpu"
+    return make_estimator(cfg.estimator, weights=cfg.estimator_weights, device=device)
+
+
+def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: PredictorTrainConfig | dict | None = None,
+                    *, estimator=None, command: str | None = None) -> Path:
+    """Train a :class:`~endomotion.prediction.model.MotionPredictor`; returns the run folder.
+
+    The run folder holds ``config.yaml``, ``checkpoints/`` (``best.ckpt`` by ``cfg.monitor``, ``last.ckpt``
+    every epoch: a rerun resumes from it without losing finished epochs), ``logs/`` (CSV and TensorBoard) and
+    ``predictor.pt`` (the best model, :func:`~endomotion.prediction.checkpoint.load_predictor`).
+    """
+    from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint
+    from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
+
+    cfg = config if isinstance(config, PredictorTrainConfig) else from_dict(PredictorTrainConfig, dict(config or {}))
+    L.seed_everything(cfg.seed, workers=True, verbose=False)
+    dm = SequenceDataModule(db, motion, cfg)
+    est = estimator if estimator is not None else _estimator(cfg)
+    module = PredictionModule(cfg, est, sigma=dm.sigma)
+    out = Path(cfg.out_dir)
+    ckdir = out / "checkpoints"
+    out.mkdir(parents=True, exist_ok=True)
+    import yaml
+    atomic_write_text(out / "config.yaml", yaml.safe_dump(to_dict(cfg), sort_keys=False))
+    monitor = cfg.monitor
+    if monitor.endswith("_anchor") and not dm.val_anchors.any():
+        monitor = monitor[: -len("_anchor")]  # no anchor sequences in validation: fall back to all
+    best = ModelCheckpoint(ckdir, filename="best", monitor=monitor, mode="min", save_top_k=1, save_last=False,
+                           enable_version_counter=False)
+    last = ModelCheckpoint(ckdir, filename="last", save_top_k=1, every_n_epochs=1, enable_version_counter=False)
+    loggers = [CSVLogger(out, name="logs", version=0)]
+    try:
+        loggers.append(TensorBoardLogger(out, name="tb", version=0))
+    except ModuleNotFoundError:
+        pass
+    trainer = L.Trainer(
+        max_epochs=cfg.epochs, accelerator=cfg.accelerator, devices=cfg.devices, num_nodes=cfg.num_nodes,
+        strategy=cfg.strategy, precision=resolve_precision(cfg.precision, cfg.accelerator),
+        callbacks=[best, last, LearningRateMonitor("epoch")], logger=loggers, deterministic=cfg.deterministic,
+        limit_train_batches=cfg.limit_train_batches, limit_val_batches=cfg.limit_val_batches,
+        check_val_every_n_epoch=cfg.val_every, reload_dataloaders_every_n_epochs=1 if cfg.random_offset else 0,
+        enable_progress_bar=cfg.progress_bar, log_every_n_steps=10, enable_model_summary=False,
+        num_sanity_val_steps=0)
+    resume = ckdir / "last.ckpt"
+    trainer.fit(module, datamodule=dm, ckpt_path=str(resume) if resume.is_file() else None)
+    if trainer.is_global_zero:
+        src = best.best_model_path or str(resume)
+        state = torch.load(src, map_location="cpu", weights_only=False)
+        module.load_state_dict(state["state_dict"], strict=False)
+        meta = {"dn": cfg.dn, "dc": cfg.dc, "input_size": list(cfg.input_size), "sigma": dm.sigma,
+                "trained_on": str(Path(db).resolve().name), "targets": cfg.targets, "estimator": cfg.estimator,
+                "command": command or " ".join(sys.argv), "best": {"monitor": monitor,
+                                                                    "value": float(best.best_model_score or float("nan"))},
+                "epochs": int(state.get("epoch", -1)) + 1}
+        save_predictor(out / "predictor.pt", module.model, meta)
+    return out

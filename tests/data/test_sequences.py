@@ -1,0 +1,114 @@
+"""Sequences, anchors (aligned with the predicted step, sigma from training videos only), samplers."""
+
+import numpy as np
+import pytest
+import torch
+
+from endomotion.data.sequences import (SequenceDataset, SequenceIndex, SequenceSpec, anchor_mask, make_sampler,
+                                        sigma_from_table)
+from endomotion.errors import MotionTableError, UsageError
+from endomotion.io.motion_table import MotionTable
+from endomotion.io.store import FrameStore, FrameWriter, VideoEntry
+
+
+@pytest.fixture(scope="module")
+def db(tmp_path_factory, endo_crops):
+    root = tmp_path_factory.mktemp("seqdb")
+    entries = []
+    for v, n in (("a", 120), ("b", 90)):
+        with FrameWriter(root / "frames" / f"{v}.jpgs") as w:
+            for i in range(n):
+                f = endo_crops[i % 20].copy()
+                f[:8, :8] = i  # frame index stamp
+                w.append(f)
+        entries.append(VideoEntry(v, f"{v}.mp4", 25.0, n, "train" if v == "a" else "val"))
+    FrameStore.write_manifest(root, entries)
+    return root
+
+
+def table_with_motion(frames_moving: dict[str, list[int]], n: dict[str, int], step=5, k=10.0):
+    vids, fr, duv = [], [], []
+    for v, nn in n.items():
+        for t in range(nn - step):
+            vids.append(v)
+            fr.append(t)
+            d = np.zeros((4, 2), np.float32)
+            if t in frames_moving.get(v, []):
+                d[:, 0] = k
+            duv.append(d)
+    return MotionTable(vids, fr, step, np.array(duv), None)
+
+
+class TestSpecAndIndex:
+    def test_paper_defaults(self):
+        s = SequenceSpec()
+        assert (s.recall, s.preview, s.dn, s.dc, s.length, s.span) == (14, 1, 5, 5, 15, 71)
+        assert s.offsets().tolist() == list(range(0, 75, 5))
+
+    def test_index_starts(self, db):
+        idx = SequenceIndex.build(FrameStore(db), ["a", "b"], SequenceSpec())
+        a = idx.start[idx.video == "a"]
+        assert a.tolist() == list(range(0, 120 - 71 + 1, 5))
+        assert (idx.start[idx.video == "b"] + 70 < 90).all()
+        sh = idx.shifted(3)
+        assert (sh.start % 5 == 3).all() and (sh.start + 70 < np.array([sh.frames[v] for v in sh.video])).all()
+
+    def test_no_sequences(self, db):
+        with pytest.raises(UsageError, match="no sequences"):
+            SequenceIndex.build(FrameStore(db), ["b"], SequenceSpec(recall=30))
+        with pytest.raises(UsageError):
+            SequenceSpec(dn=0)
+
+    def test_dataset_item(self, db):
+        idx = SequenceIndex.build(FrameStore(db), ["a"], SequenceSpec())
+        ds = SequenceDataset(db, idx)
+        item = ds[2]
+        assert item["clip"].shape == (15, 3, 240, 320) and item["clip"].dtype == torch.uint8
+        assert item["frames"].tolist() == list(range(10, 85, 5))
+        stamps = item["clip"][:, 0, 2, 2].int().tolist()  # JPEG keeps the 8x8 stamp to within a few levels
+        assert all(abs(s - f) <= 4 for s, f in zip(stamps, item["frames"].tolist()))
+
+
+class TestAnchors:
+    def test_aligned_with_predicted_step(self, db):
+        store = FrameStore(db)
+        spec = SequenceSpec()
+        idx = SequenceIndex.build(store, ["a"], spec)
+        # the motion to predict for the sequence starting at 10 is (75, 80): last recall 10 + 13*5 = 75
+        table = table_with_motion({"a": [75]}, {"a": 120, "b": 90})
+        m = anchor_mask(idx, table, sigma=1.0)
+        assert idx.start[m].tolist() == [10]
+        shifted = anchor_mask(idx, table, sigma=1.0, anchor_shift=10)  # the authors' 2*dn
+        assert idx.start[shifted].tolist() == [0]
+
+    def test_sigma_from_training_videos_only(self):
+        moving = {"a": [0, 1, 2, 3], "b": list(range(80))}
+        table = table_with_motion(moving, {"a": 40, "b": 90}, k=10.0)
+        s_train = sigma_from_table(table, ["a"])
+        s_all = float(np.std(np.r_[[10.0] * 4, [0.0] * 31, [10.0] * 80, [0.0] * 5]))
+        assert s_train == pytest.approx(float(np.std([10.0] * 4 + [0.0] * 31)), rel=1e-5)
+        assert s_train != pytest.approx(s_all)
+
+    def test_table_not_matching(self, db):
+        idx = SequenceIndex.build(FrameStore(db), ["a"], SequenceSpec())
+        with pytest.raises(MotionTableError, match="does not match"):
+            anchor_mask(idx, table_with_motion({}, {"zzz": 100}), 1.0)
+        with pytest.raises(MotionTableError, match="step 5"):
+            anchor_mask(idx, table_with_motion({}, {"a": 120}, step=3), 1.0)
+        with pytest.raises(MotionTableError, match="no valid pairs"):
+            sigma_from_table(table_with_motion({}, {"a": 120}), ["b"])
+
+
+class TestSamplers:
+    def test_kinds(self):
+        anchors = np.zeros(100, bool)
+        anchors[[3, 50]] = True
+        assert sorted(make_sampler("anchors", anchors)) == [3, 50]
+        w = list(make_sampler("weighted", anchors, weight=50.0, num_samples=2000))
+        frac = np.isin(w, [3, 50]).mean()
+        assert 0.35 < frac < 0.65  # 2*50 / (98 + 100) = 0.505
+        assert sorted(make_sampler("uniform", anchors)) == list(range(100))
+        with pytest.raises(UsageError):
+            make_sampler("anchors", np.zeros(5, bool))
+        with pytest.raises(UsageError):
+            make_sampler("magic", anchors)

@@ -1,0 +1,121 @@
+"""Predictor shapes, Taylor baselines (known answers), loss sign, checkpoints."""
+
+import pytest
+import torch
+
+from endomotion.errors import EndomotionError
+from endomotion.prediction.checkpoint import load_predictor, save_predictor
+from endomotion.prediction.loss import prediction_loss
+from endomotion.prediction.model import MotionPredictor
+from endomotion.prediction.module import needed_pairs
+from endomotion.prediction.taylor import taylor, taylor_o1, taylor_o2
+
+
+class TestModel:
+    @pytest.mark.parametrize("backbone", ["resnet18", "resnet34", "resnet50"])
+    def test_shapes(self, backbone):
+        m = MotionPredictor(backbone, recall=14, preview=2).eval()
+        assert m.net.conv1.in_channels == 42 and m.net.fc.out_features == 16
+        with torch.no_grad():
+            out = m(torch.rand(2, 14, 3, 64, 80))
+        assert out.shape == (2, 2, 4, 2)
+
+    def test_time_major_stacking(self):
+        m = MotionPredictor("resnet18", recall=3).eval()
+        seen = {}
+        def hook(mod, inp, out):
+            seen["x"] = inp[0]
+
+        m.net.conv1.register_forward_hook(hook)
+        clip = torch.zeros(1, 3, 3, 32, 32)
+        clip[0, 1, 2] = 1.0  # frame 1, blue
+        m(clip)
+        x = seen["x"] * m.std + m.mean
+        assert torch.allclose(x[0, 5], torch.ones(32, 32)) and x[0, [0, 1, 2, 3, 4, 6, 7, 8]].abs().max() < 1e-6
+
+    def test_bad_input(self):
+        with pytest.raises(ValueError):
+            MotionPredictor("resnet18", recall=4)(torch.rand(1, 3, 3, 32, 32))
+        with pytest.raises(ValueError):
+            MotionPredictor("vgg16")
+
+
+class TestTaylor:
+    def hist(self, values):
+        d = torch.zeros(1, len(values), 4, 2)
+        d[0, :, :, 0] = torch.tensor(values, dtype=torch.float32)[:, None]
+        return d
+
+    def test_o1_linear_extrapolation(self):
+        out = taylor_o1(self.hist([1.0, 2.0, 4.0]))
+        assert out.shape == (1, 1, 4, 2) and torch.allclose(out[..., 0], torch.tensor(6.0))  # 2*4 - 2
+
+    def test_o2(self):
+        # d = 1, 2, 4: Δ = 2, Δ² = 1  ->  4 + 2 + 0.5
+        assert torch.allclose(taylor_o2(self.hist([1.0, 2.0, 4.0]))[..., 0], torch.tensor(6.5))
+
+    def test_exact_on_polynomials(self):
+        assert torch.allclose(taylor_o1(self.hist([0.0, 3.0, 6.0]))[..., 0], torch.tensor(9.0))
+        # O(2) is the Taylor series with backward differences as derivatives (the paper's), so on the
+        # quadratic 0, .5, 2, 4.5 it gives 4.5 + 2.5 + 1/2 = 7.5, not the polynomial's 8
+        q = [k * k / 2 for k in range(4)]
+        assert torch.allclose(taylor_o2(self.hist(q))[..., 0], torch.tensor(7.5))
+
+    def test_multi_step_composes(self):
+        out = taylor(self.hist([1.0, 1.0]), 1, steps=3)
+        assert out.shape == (1, 3, 4, 2)
+        assert torch.allclose(out[0, :, 0, 0], torch.tensor([1.0, 2.0, 3.0]), atol=1e-4)  # pans add up
+
+    def test_needs_history(self):
+        with pytest.raises(ValueError):
+            taylor_o2(self.hist([1.0, 2.0]))
+
+    def test_needed_pairs(self):
+        assert needed_pairs(14, 1) == (10, 14)  # pairs 10..12 for Taylor, pair 13 = last recall -> preview
+        assert needed_pairs(4, 2) == (0, 5)
+
+
+class TestLoss:
+    def test_sign_rewards_motion(self):
+        target = torch.zeros(4, 1, 4, 2)
+        still = torch.zeros(4, 1, 4, 2)
+        moving = torch.full((4, 1, 4, 2), 1.0)
+        a = prediction_loss(still, target, lam=0.1)["loss"]
+        b = prediction_loss(moving, target, lam=0.1)["loss"]
+        # MPD(moving) = sqrt(2); the term subtracts 0.1 * sqrt(2)
+        assert a.item() == pytest.approx(0.0) and b.item() == pytest.approx(2 ** 0.5 * 0.9, rel=1e-5)
+        c = prediction_loss(moving, target, lam=0.1, sign=+1.0)["loss"]
+        assert c.item() == pytest.approx(2 ** 0.5 * 1.1, rel=1e-5)
+
+    def test_mask(self):
+        t = torch.zeros(2, 1, 4, 2)
+        p = torch.zeros(2, 1, 4, 2); p[1] = 100
+        assert prediction_loss(p, t, lam=0.0, mask=torch.tensor([True, False]))["mpd"].item() == 0.0
+
+
+class TestCheckpoint:
+    def test_round_trip(self, tmp_path):
+        m = MotionPredictor("resnet18", recall=4, preview=1)
+        save_predictor(tmp_path / "p.pt", m, {"dn": 2, "input_size": [48, 64]})
+        m2, meta = load_predictor(tmp_path / "p.pt")
+        assert meta["recall"] == 4 and meta["dn"] == 2 and meta["convention"].startswith("endomotion")
+        x = torch.rand(1, 4, 3, 48, 64)
+        with torch.no_grad():
+            assert torch.allclose(m.eval()(x), m2(x))
+
+    def test_bad_files(self, tmp_path):
+        (tmp_path / "t.pt").write_text("text")
+        with pytest.raises(EndomotionError, match="not a readable checkpoint"):
+            load_predictor(tmp_path / "t.pt")
+        torch.save({"format": "endomotion-estimator", "state_dict": {}}, tmp_path / "e.pt")
+        with pytest.raises(EndomotionError, match="not a motion predictor"):
+            load_predictor(tmp_path / "e.pt")
+        m = MotionPredictor("resnet18", recall=4)
+        save_predictor(tmp_path / "p.pt", m, {})
+        ck = torch.load(tmp_path / "p.pt", weights_only=True)
+        ck["meta"]["recall"] = 5
+        torch.save(ck, tmp_path / "p5.pt")
+        with pytest.raises(EndomotionError, match="do not fit"):
+            load_predictor(tmp_path / "p5.pt")
+        with pytest.raises(EndomotionError, match="no such"):
+            load_predictor(tmp_path / "none.pt")
