@@ -2,23 +2,12 @@
 
 from __future__ import annotations
 
-import os
-import platform
-import sys
 
 
 def machine_header() -> str:
-    import cv2
-    import numpy as np
-    import torch
+    from endomotion.utils.machine import machine_line
 
-    try:
-        cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name"))
-    except (OSError, StopIteration):
-        cpu = platform.processor() or platform.machine()
-    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else "none"
-    return (f"machine: {cpu}, {os.cpu_count()} cores, GPU: {gpu}; python {sys.version.split()[0]}, "
-            f"numpy {np.__version__}, opencv {cv2.__version__}, torch {torch.__version__}")
+    return "machine: " + machine_line()
 
 
 def md_table(header: list[str], rows: list[list]) -> str:

@@ -109,6 +109,7 @@ def cmd_info(args) -> int:
 
 
 def cmd_estimate(args) -> int:
+    _quiet_lightning()
     from .estimation.offline import EstimateConfig, estimate_db
     from .estimation.registry import make_estimator
 
@@ -148,28 +149,35 @@ def _overrides(pairs: list[str] | None) -> dict:
     return out
 
 
-def cmd_train_estimator(args) -> int:
+def _options(args) -> dict:
+    """Preset (if any), then ``--set`` overrides, then ``--out``."""
     from .config import load_preset
-    from .estimation.train import train_estimator
 
     options = load_preset(args.preset) if args.preset else {}
     options.update(_overrides(args.set))
     if args.out:
         options["out_dir"] = str(args.out)
-    path = train_estimator(args.db, args.segments, options, command=" ".join(["endomotion", *sys.argv[1:]]))
+    return options
+
+
+def _command_line() -> str:
+    return " ".join(["endomotion", *sys.argv[1:]])
+
+
+def cmd_train_estimator(args) -> int:
+    _quiet_lightning()
+    from .estimation.train import train_estimator
+
+    path = train_estimator(args.db, args.segments, _options(args), command=_command_line())
     print(f"estimator: {path}")
     return 0
 
 
 def cmd_train(args) -> int:
-    from .config import load_preset
+    _quiet_lightning()
     from .prediction.train import train_predictor
 
-    options = load_preset(args.preset)
-    options.update(_overrides(args.set))
-    if args.out:
-        options["out_dir"] = str(args.out)
-    run = train_predictor(args.db, args.motion, options, command=" ".join(["endomotion", *sys.argv[1:]]))
+    run = train_predictor(args.db, args.motion, _options(args), command=_command_line())
     print(f"run: {run}  (predictor: {run / 'predictor.pt'})")
     return 0
 
@@ -186,6 +194,7 @@ def cmd_segments(args) -> int:
 
 
 def cmd_bench_estimators(args) -> int:
+    _quiet_lightning()
     import dataclasses
     import tempfile
 
@@ -234,6 +243,7 @@ def cmd_stats(args) -> int:
 
 
 def cmd_demo(args) -> int:
+    _quiet_lightning()
     from .demo import run_demo
 
     return run_demo(args.out, videos=args.video, seed=args.seed, quick=args.quick)
@@ -362,19 +372,23 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _quiet_libraries() -> None:
-    """Keep the terminal for our own output: Lightning's tips and known third-party deprecation notes off."""
+def _quiet_lightning() -> None:
+    """Keep the terminal for our own output: Lightning's tips and known third-party deprecation notes off.
+    (Lightning sets its loggers to INFO when imported, so this imports it first; only commands that train or
+    predict call it.)"""
     import logging
     import warnings
+
+    import lightning  # noqa: F401
 
     for name in ("lightning.pytorch", "lightning.fabric", "lightning"):
         logging.getLogger(name).setLevel(logging.WARNING)
     warnings.filterwarnings("ignore", message=".*treespec.*")
     warnings.filterwarnings("ignore", message=".*does not have many workers.*")
+    warnings.filterwarnings("ignore", message=".*smaller than the logging interval.*")
 
 
 def main(argv: list[str] | None = None) -> int:
-    _quiet_libraries()
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -68,6 +68,14 @@ class TestSpecAndIndex:
         stamps = item["clip"][:, 0, 2, 2].int().tolist()  # JPEG keeps the 8x8 stamp to within a few levels
         assert all(abs(s - f) <= 4 for s, f in zip(stamps, item["frames"].tolist()))
 
+    def test_dataset_item_small_recall_and_pairs(self, db):
+        idx = SequenceIndex.build(FrameStore(db), ["a"], SequenceSpec())
+        full = SequenceDataset(db, idx)[2]["clip"]
+        item = SequenceDataset(db, idx, input_size=(60, 80), pair_range=(10, 14))[2]
+        assert item["recall"].shape == (14, 3, 60, 80) and item["pairs"].shape == (5, 3, 240, 320)
+        assert torch.equal(item["pairs"], full[10:15])
+        assert "clip" not in item
+
 
 class TestAnchors:
     def test_aligned_with_predicted_step(self, db):

@@ -94,12 +94,12 @@ class TestOnlineTargets:
         clip = torch.zeros(1, 5, 3, 240, 320)
         for k in range(5):
             clip[0, k, :, 100:140, 100 - 6 * k : 130 - 6 * k] = 1.0  # content moves left: camera pans right
+        batch = {"pairs": (clip * 255).to(torch.uint8)}  # frames 0..4: the pairs of N=4, M=1
         eye = torch.eye(3, dtype=torch.float64)[None]
-        hist, steps, valid = mod.targets(clip, eye, {})
-        assert valid.all() and (steps[..., 0] > 5).all()
+        hist, steps, valid = mod.targets(eye, batch)
+        assert valid.all() and hist.shape == (1, 3, 4, 2) and (steps[..., 0] > 5).all()
         F = torch.tensor([[[-1.0, 0, 319], [0, 1, 0], [0, 0, 1]]], dtype=torch.float64)
-        flipped = mod.geometric.apply(clip, F)
-        _, steps_f, _ = mod.targets(flipped, F, {})
+        _, steps_f, _ = mod.targets(F, batch)  # the estimator sees the flipped frames
         torch.testing.assert_close(steps_f[..., 0], -steps[..., 0], atol=0.05, rtol=0)
 
 

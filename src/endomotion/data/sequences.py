@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import torch
 from torch.utils.data import Dataset, Sampler, WeightedRandomSampler
@@ -24,7 +25,7 @@ from ..geometry import corner_norm
 from ..io.motion_table import MotionTable
 from ..io.store import FrameStore
 
-__all__ = ["SequenceSpec", "SequenceIndex", "SequenceDataset", "sigma_from_table", "anchor_mask", "make_sampler",
+__all__ = ["SequenceSpec", "SequenceIndex", "SequenceDataset", "resize_frames", "sigma_from_table", "anchor_mask", "make_sampler",
            "SAMPLERS"]
 
 SAMPLERS = ("anchors", "weighted", "uniform")
@@ -129,16 +130,34 @@ def anchor_mask(index: SequenceIndex, table: MotionTable, sigma: float, *, ancho
     return out
 
 
-class SequenceDataset(Dataset):
-    """Sequences from a frame store. Item: ``{"clip": uint8 (T, 3, H, W), "video": int, "frames": (T,) int64,
-    "anchor": bool}``; ``T = N + M``."""
+def resize_frames(frames: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """uint8 ``(T, H, W, 3)`` -> uint8 ``(T, h, w, 3)`` with ``cv2.INTER_AREA`` (the predictor's input
+    resampling, in training and at inference alike)."""
+    if frames.shape[1:3] == tuple(size):
+        return frames
+    return np.stack([cv2.resize(f, (int(size[1]), int(size[0])), interpolation=cv2.INTER_AREA) for f in frames])
 
-    def __init__(self, db_root, index: SequenceIndex, anchors: np.ndarray | None = None):
+
+class SequenceDataset(Dataset):
+    """Sequences from a frame store.
+
+    Item: ``{"video": int, "frames": (T,) int64, "anchor": bool}`` plus, as uint8 ``(t, 3, h, w)`` tensors,
+
+    * ``"clip"``: all ``T = N + M`` frames at the store's 240x320 (when ``input_size`` is None), or
+    * ``"recall"``: the ``N`` recall frames resized to ``input_size`` (:func:`resize_frames`), and
+      ``"pairs"``: the frames ``pair_range[0] .. pair_range[1]`` (inclusive) at 240x320, the ones an online
+      estimator must see (``pair_range`` None: none).
+    """
+
+    def __init__(self, db_root, index: SequenceIndex, anchors: np.ndarray | None = None, *,
+                 input_size: tuple[int, int] | None = None, pair_range: tuple[int, int] | None = None):
         self.db = FrameStore(db_root)
         self.index = index
         self.anchors = np.zeros(len(index), dtype=bool) if anchors is None else anchors
         self.video_ids = sorted(set(index.video.astype(str)))
         self._vid = {v: k for k, v in enumerate(self.video_ids)}
+        self.input_size = tuple(input_size) if input_size is not None else None
+        self.pair_range = pair_range
 
     def __len__(self) -> int:
         return len(self.index)
@@ -146,8 +165,19 @@ class SequenceDataset(Dataset):
     def __getitem__(self, i: int) -> dict:
         v = str(self.index.video[i])
         idx = self.index.frame_indices(i)
-        clip = torch.from_numpy(self.db.read(v, idx)).permute(0, 3, 1, 2).contiguous()
-        return {"clip": clip, "video": self._vid[v], "frames": torch.from_numpy(idx), "anchor": bool(self.anchors[i])}
+        item = {"video": self._vid[v], "frames": torch.from_numpy(idx), "anchor": bool(self.anchors[i])}
+        to_t = lambda a: torch.from_numpy(np.ascontiguousarray(a)).permute(0, 3, 1, 2).contiguous()  # noqa: E731
+        if self.input_size is None:
+            item["clip"] = to_t(self.db.read(v, idx))
+            return item
+        n = self.index.spec.recall
+        lo, hi = self.pair_range if self.pair_range is not None else (n, n - 1)
+        want = sorted(set(range(n)) | set(range(lo, hi + 1)))
+        got = dict(zip(want, self.db.read(v, idx[want])))
+        item["recall"] = to_t(resize_frames(np.stack([got[k] for k in range(n)]), self.input_size))
+        if self.pair_range is not None:
+            item["pairs"] = to_t(np.stack([got[k] for k in range(lo, hi + 1)]))
+        return item
 
 
 def make_sampler(kind: str, anchors: np.ndarray, *, weight: float = 5.0, num_samples: int | None = None,

@@ -9,7 +9,6 @@ sequence (14 consecutive pairs), and peak resident memory (and GPU memory where 
 from __future__ import annotations
 
 import gc
-import platform
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,7 +20,7 @@ from ..errors import StoreError
 from ..geometry import corner_norm, mean_pairwise_distance
 from ..io.motion_table import read_motion_table
 from ..io.store import FrameStore
-from .. import __version__
+from ..utils.machine import machine_line
 
 __all__ = ["BenchRow", "bench_estimators", "format_bench", "make_bench_db"]
 
@@ -164,17 +163,6 @@ def bench_estimators(db_root: str | Path, estimators: dict[str, object], *, pair
                 float(1 - valid.float().mean()), per_pair, seq_ms, _rss_peak_mb(),
                 torch.cuda.max_memory_allocated() / 2**20 if torch.cuda.is_available() else None))
     return rows
-
-
-def machine_line() -> str:
-    try:
-        cpu = next(l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name"))
-    except (OSError, StopIteration):
-        cpu = platform.processor() or platform.machine()
-    import os
-    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else "no GPU"
-    return (f"{cpu}, {os.cpu_count()} cores, {gpu}; torch {torch.__version__} ({torch.get_num_threads()} threads), "
-            f"endomotion {__version__}")
 
 
 def format_bench(rows: list[BenchRow]) -> str:

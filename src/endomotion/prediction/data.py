@@ -47,8 +47,12 @@ class PairMotions:
 
 
 class _WithMotions(SequenceDataset):
-    def __init__(self, db_root, index, anchors, motions: PairMotions | None):
-        super().__init__(db_root, index, anchors)
+    def __init__(self, db_root, index, anchors, motions: PairMotions | None, cfg: PredictorTrainConfig):
+        from .module import needed_pairs
+
+        k0, k1 = needed_pairs(cfg.recall, cfg.preview)
+        super().__init__(db_root, index, anchors, input_size=tuple(cfg.input_size),
+                         pair_range=(k0, k1) if cfg.targets == "online" else None)
         self.motions = motions
 
     def __getitem__(self, i: int) -> dict:
@@ -114,10 +118,10 @@ class SequenceDataModule(L.LightningDataModule):
             index = index.shifted(offset)
         anchors = anchor_mask(index, self.table, self.sigma, anchor_shift=self.cfg.anchor_shift)
         self.train_anchor_fraction = float(anchors.mean())
-        ds = _WithMotions(self.db_root, index, anchors, self.motions)
+        ds = _WithMotions(self.db_root, index, anchors, self.motions, self.cfg)
         sampler = make_sampler(self.cfg.sampler, anchors, weight=self.cfg.anchor_weight,
                                num_samples=self.cfg.samples_per_epoch, seed=self.cfg.seed + epoch)
         return self._loader(ds, sampler=sampler)
 
     def val_dataloader(self) -> DataLoader:
-        return self._loader(_WithMotions(self.db_root, self.val_index, self.val_anchors, self.motions))
+        return self._loader(_WithMotions(self.db_root, self.val_index, self.val_anchors, self.motions, self.cfg))

@@ -10,7 +10,7 @@ from torch import Tensor
 
 from .. import WORK_SIZE
 from ..data.augment import SequenceGeometric, build_photometric, conjugate_duv
-from ..geometry import compose_sequence, mean_pairwise_distance, rescale_duv, resize_images
+from ..geometry import compose_sequence, mean_pairwise_distance, rescale_duv, rescale_homography
 from .config import PredictorTrainConfig
 from .loss import prediction_loss
 from .model import MotionPredictor
@@ -59,46 +59,51 @@ class PredictionModule(L.LightningModule):
         self._move_estimator()
 
     # ---------------------------------------------------------------------------------------------
-    def targets(self, clip: Tensor, A: Tensor, batch: dict) -> tuple[Tensor, Tensor, Tensor]:
-        """Motions of the needed pairs in augmented coordinates: ``(history (B, k, 4, 2), target steps
-        (B, M, 4, 2), valid (B,))``, in pixels at 240x320."""
+    def targets(self, A: Tensor, batch: dict) -> tuple[Tensor, Tensor, Tensor]:
+        """Motions of the needed pairs in the augmented frames' coordinates: ``(history (B, k, 4, 2), target
+        steps (B, M, 4, 2), valid (B,))`` in pixels at 240x320.
+
+        ``online``: the frozen estimator on the geometrically augmented (photometrically clean) 240x320 frames
+        ``batch["pairs"]``; ``table``/``truth``: the looked-up motions, conjugated exactly by ``A``.
+        """
         cfg = self.cfg
         k0, k1 = needed_pairs(cfg.recall, cfg.preview)
         if cfg.targets == "online":
-            a = clip[:, k0:k1].flatten(0, 1)
-            b = clip[:, k0 + 1 : k1 + 1].flatten(0, 1)
-            out = self.estimator.estimate(a, b)
-            duv = out.duv.clone().view(clip.shape[0], k1 - k0, 4, 2).to(clip.device)
-            valid = out.valid.view(clip.shape[0], k1 - k0).to(clip.device).all(dim=1)
+            frames = batch["pairs"].float().div_(255.0)
+            frames = self.geometric.apply(frames, A)
+            b, k = frames.shape[0], frames.shape[1] - 1
+            out = self.estimator.estimate(frames[:, :-1].flatten(0, 1), frames[:, 1:].flatten(0, 1))
+            duv = out.duv.clone().view(b, k, 4, 2).to(frames.device)
+            valid = out.valid.view(b, k).to(frames.device).all(dim=1)
+            duv = torch.nan_to_num(duv)
         else:
-            duv = batch["pair_duv"][:, k0:k1].to(clip.device)
-            valid = batch["pair_valid"][:, k0:k1].all(dim=1)
+            duv = batch["pair_duv"][:, k0:k1].to(A.device)
+            valid = batch["pair_valid"][:, k0:k1].all(dim=1).to(A.device)
             duv = conjugate_duv(torch.nan_to_num(duv), A, WORK_SIZE).float()
         split = cfg.recall - 1 - k0
         return duv[:, :split], duv[:, split:], valid
 
-    def forward(self, recall_clip: Tensor) -> Tensor:
-        """Predicted cumulative motions ``(B, M, 4, 2)`` at 240x320 from recall frames ``(B, N, 3, 240, 320)``."""
-        x = resize_images(recall_clip, tuple(self.cfg.input_size))
-        pred = self.model(x)
-        return rescale_duv(pred, tuple(self.cfg.input_size), WORK_SIZE)
+    def forward(self, recall: Tensor) -> Tensor:
+        """Predicted cumulative motions ``(B, M, 4, 2)`` in pixels at 240x320 from the recall frames
+        ``(B, N, 3, h, w)`` at the predictor's input size (float in [0, 1])."""
+        return rescale_duv(self.model(recall), tuple(self.cfg.input_size), WORK_SIZE)
 
     def _step(self, batch: dict, stage: str) -> Tensor:
         cfg = self.cfg
-        clip = batch["clip"].float().div_(255.0)  # (B, T, 3, 240, 320)
-        b = clip.shape[0]
+        recall = batch["recall"].float().div_(255.0)  # (B, N, 3, h, w)
+        b = recall.shape[0]
         train = stage == "train" and cfg.augment
+        eye = torch.eye(3, dtype=torch.float64, device=recall.device).expand(b, 3, 3)
         if train:  # seeded per step, so a resumed run draws the same transforms
             g = torch.Generator().manual_seed(hash((cfg.seed, self.current_epoch, self.global_step, self.global_rank)) % 2**62)
-            A = self.geometric.sample(b, WORK_SIZE, generator=g, device=clip.device)
-            clip = self.geometric.apply(clip, A)
+            A = self.geometric.sample(b, WORK_SIZE, generator=g, device=recall.device)
         else:
-            A = torch.eye(3, dtype=torch.float64, device=clip.device).expand(b, 3, 3)
+            A = eye
         with torch.no_grad():
-            hist, steps, valid = self.targets(clip, A, batch)
+            hist, steps, valid = self.targets(A, batch)
             target = steps if cfg.preview == 1 else compose_sequence(steps, WORK_SIZE)
-        recall = clip[:, : cfg.recall]
         if train:
+            recall = self.geometric.apply(recall, rescale_homography(A, WORK_SIZE, tuple(cfg.input_size)))
             recall = self.photometric(recall)
         pred = self(recall)
         if valid.any():
@@ -120,7 +125,7 @@ class PredictionModule(L.LightningModule):
             if valid.any():
                 self.log_dict({f"{stage}/{k}": v[valid].mean() for k, v in per.items() if k != "mpd"},
                               batch_size=n, **kw)
-            anchor = batch["anchor"].to(clip.device) & valid
+            anchor = batch["anchor"].to(valid.device) & valid
             if stage != "train" and anchor.any():
                 self.log_dict({f"{stage}/{k}_anchor": v[anchor].mean() for k, v in per.items()},
                               batch_size=int(anchor.sum()), **kw)

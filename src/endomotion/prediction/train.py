@@ -75,7 +75,7 @@ def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: Pr
         strategy=cfg.strategy, precision=resolve_precision(cfg.precision, cfg.accelerator),
         callbacks=[best, last, LearningRateMonitor("epoch")], logger=loggers, deterministic=cfg.deterministic,
         limit_train_batches=cfg.limit_train_batches, limit_val_batches=cfg.limit_val_batches,
-        check_val_every_n_epoch=cfg.val_every, reload_dataloaders_every_n_epochs=1 if cfg.random_offset else 0,
+        check_val_every_n_epoch=cfg.val_every, reload_dataloaders_every_n_epochs=1,  # per-epoch seeded samplers: exact resume
         enable_progress_bar=cfg.progress_bar, log_every_n_steps=10, enable_model_summary=False,
         num_sanity_val_steps=0)
     resume = ckdir / "last.ckpt"
