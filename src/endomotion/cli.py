@@ -182,6 +182,27 @@ def cmd_train(args) -> int:
     return 0
 
 
+def cmd_evaluate(args) -> int:
+    _quiet_lightning()
+    from .evaluation.evaluate import EvaluateConfig, evaluate, format_results, write_outputs
+
+    motion = args.motion or _default_motion(args.db)
+    device = args.device or ("cuda" if _cuda() else "cpu")
+    ev = evaluate(args.db, args.checkpoint, motion=motion,
+                  config=EvaluateConfig(split=args.split, target=args.target, device=device, checkpoint_names=args.names or []))
+    paths = write_outputs(args.out, ev)
+    print(format_results(ev["results"]))
+    print(f"\nresults: {paths['json']}  per sequence: {paths['parquet']}")
+    return 0
+
+
+def _default_motion(db: Path) -> Path:
+    found = sorted(db.glob("motion_*_step5.parquet"))
+    if not found:
+        raise UsageError(f"{db}: no motion table found (run `endomotion estimate {db}` or give --motion)")
+    return found[0]
+
+
 def cmd_segments(args) -> int:
     from .estimation.segments import find_still_segments, write_segments_csv
     from .io.motion_table import read_motion_table
@@ -333,6 +354,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--set", nargs="+", metavar="KEY=VALUE", help="override options, e.g. backbone=resnet18 epochs=5")
     s.add_argument("--out", type=Path, help="run folder (default: runs/predictor)")
     s.set_defaults(func=cmd_train)
+
+    s = sub.add_parser("evaluate", help="predictors vs Taylor O(1)/O(2) on a split: the paper's Table 2", formatter_class=fmt)
+    s.add_argument("db", type=Path)
+    s.add_argument("--checkpoint", nargs="*", default=[], help="predictor.pt or Lightning .ckpt files of `train`")
+    s.add_argument("--names", nargs="*", help="names of the checkpoints in the table")
+    s.add_argument("--motion", type=Path, help="offline motion table (default: DB/motion_*_step5.parquet)")
+    s.add_argument("--split", default="test", choices=["train", "val", "test"])
+    s.add_argument("--target", default="estimator", choices=["estimator", "truth"],
+                   help="compare with the estimator's motion table or the synthetic ground truth")
+    s.add_argument("--device")
+    s.add_argument("--out", type=Path, default=Path("runs/evaluate"))
+    s.set_defaults(func=cmd_evaluate)
 
     s = sub.add_parser("segments", help="find still-camera segments in a (feature-estimator) motion table -> CSV",
                        formatter_class=fmt)

@@ -1,0 +1,188 @@
+"""Evaluate predictors against Taylor O(1)/O(2) on the sequences of a split (the paper's Table 2).
+
+For every sequence of the split (start grid ``dc``, no augmentation): the predictors' motion, Taylor O(1) and
+O(2) extrapolated from the recall motions, all compared (MPD, pixels at 240x320) with the target motion from
+the last recall frame to the first preview frame. Targets come from the DB's offline motion table (the
+estimator's pseudo ground truth, ``target="estimator"``) or, for synthetic DBs, from ``truth.parquet``
+(``target="truth"``). Anchor sequences are those whose target moves more than sigma (from the predictor's
+training split, stored in its checkpoint, or from this DB's training split).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import torch
+from torch.utils.data import DataLoader
+
+from .. import WORK_SIZE, __version__
+from ..data.sequences import SequenceDataset, SequenceIndex, SequenceSpec, anchor_mask, sigma_from_table
+from ..errors import EndomotionError, StoreError, UsageError
+from ..geometry import mean_pairwise_distance, rescale_duv
+from ..io.atomic import atomic_path, atomic_write_json
+from ..io.motion_table import MotionTable, read_motion_table
+from ..io.store import FrameStore
+from ..prediction.checkpoint import load_predictor
+from ..prediction.data import PairMotions
+from ..prediction.taylor import taylor
+
+__all__ = ["EvaluateConfig", "evaluate", "summarize"]
+
+
+@dataclass
+class EvaluateConfig:
+    split: str = "test"
+    target: str = "estimator"       # estimator (the offline motion table) | truth (synthetic DBs)
+    batch_size: int = 32
+    num_workers: int = 2
+    device: str = "cpu"
+    checkpoint_names: list[str] = field(default_factory=list)  # names of the predictors (default: backbone)
+
+
+def _pairs(motions: PairMotions, videos: np.ndarray, frames: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    duv, valid = zip(*(motions(str(v), f) for v, f in zip(videos, frames)))
+    return np.stack(duv)[:, :n], np.stack(valid)[:, :n]
+
+
+def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str | Path | MotionTable,
+             config: EvaluateConfig | None = None, progress=None) -> dict:
+    """Per-sequence MPD of each predictor and of Taylor O(1)/O(2), and the summary (see :func:`summarize`).
+
+    Returns:
+        ``{"per_sequence": {column: array}, "results": results.json dict}``.
+
+    Raises:
+        StoreError: no videos in the split. UsageError: checkpoints that disagree on N/M/dn.
+        EndomotionError: checkpoint problems, target table not matching.
+    """
+    cfg = config or EvaluateConfig()
+    db = FrameStore(db_root)
+    videos = [e.id for e in db.videos(cfg.split)]
+    if not videos:
+        raise StoreError(f"{db_root}: no videos in split {cfg.split!r} (prepare with a test split, or --split val)")
+    table = motion if isinstance(motion, MotionTable) else read_motion_table(motion)
+    models = [load_predictor(c, cfg.device) for c in checkpoints]
+    if models:
+        metas = [m for _, m in models]
+        keys = {(m["recall"], m["preview"], m.get("dn")) for m in metas}
+        if len(keys) > 1:
+            raise UsageError(f"checkpoints disagree on (N, M, dn): {sorted(keys)}; evaluate them separately")
+        n, mprev, dn = next(iter(keys))
+        dn = int(dn or 5)
+    else:
+        n, mprev, dn = 14, 1, 5
+    spec = SequenceSpec(int(n), int(mprev), dn, dn)
+    index = SequenceIndex.build(db, videos, spec)
+    if cfg.target == "truth":
+        tp = Path(db_root) / "truth.parquet"
+        if not tp.is_file():
+            raise StoreError(f"{db_root}: target=truth needs truth.parquet (synthetic videos)")
+        target_table = read_motion_table(tp)
+    elif cfg.target == "estimator":
+        target_table = table
+    else:
+        raise UsageError(f"target must be estimator or truth, got {cfg.target!r}")
+    missing = sorted(set(videos) - set(target_table.videos()))
+    if missing:
+        raise EndomotionError(f"the {cfg.target} motion table has no pairs of {', '.join(missing[:3])}: it does not match the DB")
+    sigma = next((float(m["sigma"]) for _, m in models if m.get("sigma")), None)
+    if sigma is None:
+        train = [e.id for e in db.videos("train")] or videos
+        sigma = sigma_from_table(table, train)
+    anchors = anchor_mask(index, table, sigma)
+    motions = PairMotions(target_table, dn)
+    k0 = max(0, spec.recall - 4)
+    duv_pairs, valid_pairs = _pairs(motions, index.video, np.stack([index.frame_indices(i) for i in range(len(index))]),
+                                    spec.length - 1)
+    hist = torch.from_numpy(np.nan_to_num(duv_pairs[:, k0 : spec.recall - 1]))
+    target = torch.from_numpy(np.nan_to_num(duv_pairs[:, spec.recall - 1 :]))
+    ok = valid_pairs[:, k0:].all(axis=1)
+    if mprev > 1:
+        from ..geometry import compose_sequence
+        target = compose_sequence(target, WORK_SIZE)
+    cols: dict[str, np.ndarray] = {
+        "taylor_o1": mean_pairwise_distance(taylor(hist, 1, spec.preview), target).mean(1).numpy(),
+        "taylor_o2": mean_pairwise_distance(taylor(hist, 2, spec.preview), target).mean(1).numpy(),
+    }
+    names = cfg.checkpoint_names or []
+    for j, (model, meta) in enumerate(models):
+        name = names[j] if j < len(names) else meta["backbone"]
+        if name in cols:
+            name = f"{name}_{j}"
+        size = tuple(meta.get("input_size", WORK_SIZE))
+        ds = SequenceDataset(db_root, index, anchors, input_size=size)
+        preds = []
+        with torch.inference_mode():
+            for batch in DataLoader(ds, batch_size=cfg.batch_size, num_workers=cfg.num_workers):
+                x = batch["recall"].to(cfg.device).float().div_(255.0)
+                preds.append(rescale_duv(model(x).float(), size, WORK_SIZE).cpu())
+        pred = torch.cat(preds)
+        cols[name] = mean_pairwise_distance(pred, target).mean(1).numpy()
+    per = {"video": index.video.astype(str), "frame": spec.last_recall(index.start).astype(np.int64),
+           "anchor": anchors, "valid": ok, **cols}
+    return {"per_sequence": per, "results": summarize(per, list(cols), target=cfg.target, sigma=sigma,
+                                                       split=cfg.split, db=str(db_root))}
+
+
+def summarize(per: dict, methods: list[str], *, target: str, sigma: float, split: str, db: str) -> dict:
+    """``results.json``: per subset (``anchor``, ``all``) the count and, per method, mean/std MPD, the relative
+    improvement over Taylor O(1), and paired Wilcoxon signed-rank tests between methods."""
+    from scipy.stats import wilcoxon
+
+    ok = per["valid"]
+    out = {"target": target, "sigma": sigma, "split": split, "db": db, "library_version": __version__, "subsets": {}}
+    for subset, mask in (("anchor", ok & per["anchor"]), ("all", ok)):
+        entry = {"n": int(mask.sum()), "methods": {}, "wilcoxon": {}}
+        base = float(np.mean(per["taylor_o1"][mask])) if mask.any() else float("nan")
+        for m in methods:
+            v = per[m][mask]
+            mean = float(v.mean()) if v.size else float("nan")
+            entry["methods"][m] = {"mean": mean, "std": float(v.std()) if v.size else float("nan"),
+                                   "median": float(np.median(v)) if v.size else float("nan"),
+                                   "vs_taylor_o1": (mean - base) / base if base and base == base else float("nan")}
+        for i, a in enumerate(methods):
+            for b in methods[i + 1 :]:
+                d = per[a][mask] - per[b][mask]
+                if d.size >= 10 and np.any(d != 0):
+                    res = wilcoxon(per[a][mask], per[b][mask])
+                    entry["wilcoxon"][f"{a} vs {b}"] = {"statistic": float(res.statistic), "p": float(res.pvalue)}
+        out["subsets"][subset] = entry
+    return out
+
+
+def format_results(results: dict) -> str:
+    """Markdown table in the shape of the paper's Table 2."""
+    lines = [f"MPD in px at 240x320 against the {results['target']} on split {results['split']!r} "
+             f"(sigma {results['sigma']:.2f} px)", "",
+             "| method | anchor MPD (mean ± std) | vs O(1) | all MPD (mean ± std) | vs O(1) |", "|---|---|---|---|---|"]
+    sub = results["subsets"]
+    for m in sub["all"]["methods"]:
+        a, b = sub["anchor"]["methods"].get(m, {}), sub["all"]["methods"][m]
+        fmt = lambda e: f"{e.get('mean', float('nan')):.2f} ± {e.get('std', float('nan')):.2f}"  # noqa: E731
+        pct = lambda e: f"{100 * e.get('vs_taylor_o1', float('nan')):+.1f} %"  # noqa: E731
+        lines.append(f"| {m} | {fmt(a)} | {pct(a)} | {fmt(b)} | {pct(b)} |")
+    lines.append("")
+    lines.append(f"anchor sequences: {sub['anchor']['n']}, all sequences: {sub['all']['n']}")
+    for subset in ("anchor", "all"):
+        for k, w in sub[subset]["wilcoxon"].items():
+            lines.append(f"- Wilcoxon {subset}: {k}: p = {w['p']:.2g}")
+    return "\n".join(lines)
+
+
+def write_outputs(out: str | Path, evaluation: dict) -> dict[str, Path]:
+    """``results.json``, ``results.md`` and ``per_sequence.parquet`` in ``out``, atomically."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    per = evaluation["per_sequence"]
+    atomic_write_json(out / "results.json", evaluation["results"])
+    from ..io.atomic import atomic_write_text
+    atomic_write_text(out / "results.md", format_results(evaluation["results"]) + "\n")
+    cols = {k: pa.array(v) for k, v in per.items()}
+    with atomic_path(out / "per_sequence.parquet") as tmp:
+        pq.write_table(pa.table(cols), tmp)
+    return {"json": out / "results.json", "md": out / "results.md", "parquet": out / "per_sequence.parquet"}
