@@ -26,3 +26,37 @@ def endo_crops():
     if not p.is_file():
         pytest.skip(f"test crops not found at {p} (expected ../shared/data/endo_crops_240x320.npy)")
     return np.load(p)
+
+
+@pytest.fixture(scope="session")
+def tiny_db(tmp_path_factory):
+    """Two synthetic policy videos (2 s, 426x240) prepared into a DB with truth."""
+    from endomotion.data.prepare import PrepareConfig, prepare
+    from endomotion.data.synth import SynthConfig, synthesize
+
+    d = tmp_path_factory.mktemp("tinydb")
+    synthesize(d / "v", videos=2, seconds=2.0, seed=5, config=SynthConfig(size=(240, 426), seconds=2.0))
+    prepare([d / "v"], d / "db", PrepareConfig(test_fraction=0.0, val_fraction=0.0))
+    return d / "db"
+
+
+@pytest.fixture(scope="session")
+def pred_db(tmp_path_factory):
+    """Three synthetic policy videos (4 s, 426x240, truth at step 2), split train/train/val."""
+    import json
+
+    from endomotion.data.prepare import PrepareConfig, prepare
+    from endomotion.data.synth import SynthConfig, synthesize
+
+    d = tmp_path_factory.mktemp("preddb")
+    synthesize(d / "v", videos=3, seconds=4.0, seed=11, config=SynthConfig(size=(240, 426), seconds=4.0, step=2))
+    split = d / "split.json"
+    split.write_text(json.dumps({"train": ["synth_000", "synth_001"], "val": ["synth_002"]}))
+    prepare([d / "v"], d / "db", PrepareConfig(split_file=str(split)))
+    return d / "db"
+
+
+# tiny, fast predictor settings: N=4 recall frames 2 apart at 48x64 input
+TINY = dict(backbone="resnet18", input_size=[48, 64], recall=4, preview=1, dn=2, dc=2, sampler="uniform",
+            targets="truth", epochs=1, batch_size=8, lr=1e-3, milestones=[100], num_workers=0, precision="32",
+            accelerator="cpu", devices=1, progress_bar=False, monitor="val/mpd")

@@ -12,7 +12,7 @@ from endomotion.prediction.data import SequenceDataModule
 from endomotion.prediction.module import PredictionModule
 from endomotion.prediction.train import train_predictor
 
-from .conftest import TINY
+from ..conftest import TINY
 
 
 def cfg(tmp_path, **kw):

@@ -1,0 +1,52 @@
+"""`evaluate`: the Table-2 summary, per-sequence file, truth vs estimator targets, bad input."""
+
+import json
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from endomotion.errors import EndomotionError, StoreError
+from endomotion.evaluation.evaluate import EvaluateConfig, evaluate, format_results, summarize, write_outputs
+from endomotion.prediction.checkpoint import save_predictor
+from endomotion.prediction.model import MotionPredictor
+
+
+@pytest.fixture(scope="module")
+def ckpt(tmp_path_factory):
+    p = tmp_path_factory.mktemp("ck") / "p.pt"
+    save_predictor(p, MotionPredictor("resnet18", recall=4, preview=1), {"dn": 2, "input_size": [48, 64], "sigma": 1.0})
+    return p
+
+
+class TestEvaluate:
+    def test_outputs(self, pred_db, ckpt, tmp_path):
+        ev = evaluate(pred_db, [ckpt], motion=pred_db / "truth.parquet",
+                      config=EvaluateConfig(split="train", target="truth", num_workers=0, checkpoint_names=["r18"]))
+        res = ev["results"]
+        assert res["target"] == "truth" and set(res["subsets"]) == {"anchor", "all"}
+        methods = res["subsets"]["all"]["methods"]
+        assert set(methods) == {"taylor_o1", "taylor_o2", "r18"}
+        assert methods["taylor_o1"]["vs_taylor_o1"] == pytest.approx(0.0)
+        paths = write_outputs(tmp_path / "out", ev)
+        j = json.loads(paths["json"].read_text())
+        assert j["subsets"]["all"]["n"] == res["subsets"]["all"]["n"] > 0
+        t = pq.read_table(paths["parquet"])
+        assert {"video", "frame", "anchor", "taylor_o1", "taylor_o2", "r18"} <= set(t.column_names)
+        assert "| r18 |" in paths["md"].read_text()
+
+    def test_taylor_is_exact_on_constant_velocity(self):
+        per = {"valid": np.ones(20, bool), "anchor": np.r_[np.ones(10, bool), np.zeros(10, bool)],
+               "taylor_o1": np.linspace(1, 2, 20), "taylor_o2": np.linspace(2, 3, 20), "m": np.linspace(0.5, 1, 20)}
+        res = summarize(per, ["taylor_o1", "taylor_o2", "m"], target="truth", sigma=1.0, split="test", db="x")
+        a = res["subsets"]["anchor"]["methods"]
+        assert a["m"]["vs_taylor_o1"] < 0 and res["subsets"]["anchor"]["n"] == 10
+        assert "taylor_o1 vs m" in res["subsets"]["all"]["wilcoxon"]
+        assert "MPD" in format_results(res)
+
+    def test_bad_input(self, pred_db, ckpt, tmp_path):
+        with pytest.raises(StoreError, match="no videos in split"):
+            evaluate(pred_db, [ckpt], motion=pred_db / "truth.parquet", config=EvaluateConfig(split="test"))
+        (tmp_path / "bad.pt").write_text("x")
+        with pytest.raises(EndomotionError):
+            evaluate(pred_db, [tmp_path / "bad.pt"], motion=pred_db / "truth.parquet", config=EvaluateConfig(split="val"))
