@@ -186,11 +186,10 @@ def _box_inside(x0: int, y0: int, w: int, h: int, cx: float, cy: float, r: float
     return bool(np.all(d2 <= r * r))
 
 
-def apply_crop(frame: np.ndarray, box: CropBox, *, interpolation: int = cv2.INTER_AREA) -> np.ndarray:
-    """Crop and resize one uint8 RGB frame ``(H, W, 3)`` to ``box.out_size`` -> ``(h, w, 3)``."""
+def apply_crop(frame: np.ndarray, box: CropBox) -> np.ndarray:
+    """Crop and resize one uint8 RGB frame ``(H, W, 3)`` to ``box.out_size`` -> ``(h, w, 3)`` (the same
+    resampling as ``prepare``: :func:`endomotion.io.video.shrink`)."""
+    from ..io.video import shrink
+
     sub = frame[box.y0 : box.y0 + box.h, box.x0 : box.x0 + box.w]
-    oh, ow = box.out_size
-    if sub.shape[0] == oh and sub.shape[1] == ow:
-        return np.ascontiguousarray(sub)
-    interp = interpolation if (sub.shape[0] > oh) else cv2.INTER_LINEAR
-    return cv2.resize(sub, (ow, oh), interpolation=interp)
+    return np.ascontiguousarray(shrink(sub, box.out_size))
