@@ -116,7 +116,10 @@ def cmd_estimate(args) -> int:
     device = args.device or ("cuda" if _cuda() else "cpu")
     est = make_estimator(args.estimator, weights=args.weights, device=device)
     out = args.out or (args.db / f"motion_{args.estimator}_step{args.step}.parquet")
-    cfg = EstimateConfig(step=args.step, batch_size=args.batch_size, num_workers=args.workers, devices=args.devices,
+    devices = args.devices
+    if device.startswith("cuda:"):  # one chosen card
+        devices = [int(device.split(":", 1)[1])]
+    cfg = EstimateConfig(step=args.step, batch_size=args.batch_size, num_workers=args.workers, devices=devices,
                          num_nodes=args.num_nodes, strategy=args.strategy, split=args.split,
                          accelerator="gpu" if device.startswith("cuda") else "cpu")
     table = estimate_db(args.db, est, out, cfg)

@@ -104,7 +104,7 @@ def _estimate(db: Path) -> tuple[Path, str]:
     out = db / f"motion_{name}_step5.parquet"
     _say(f"[3/4] estimating camera motion with {est.name} -> {out}")
     if not out.is_file():
-        estimate_db(db, est, out, EstimateConfig(step=5))
+        estimate_db(db, est, out, EstimateConfig(step=5, devices=1))
     return out, est.name
 
 

@@ -87,6 +87,20 @@ class TestPrepare:
         for e in a.videos():
             assert (ref / "frames" / f"{e.id}.jpgs").read_bytes() == (tmp_path / "db" / "frames" / f"{e.id}.jpgs").read_bytes()
 
+    def test_resume_after_kill_in_first_video(self, videos, tmp_path, monkeypatch):
+        import endomotion.data.prepare as P
+        real = P._prepare_one
+
+        def killed(*a, **k):
+            raise KeyboardInterrupt
+
+        monkeypatch.setattr(P, "_prepare_one", killed)
+        with pytest.raises(KeyboardInterrupt):
+            prepare([videos], tmp_path / "db")
+        monkeypatch.setattr(P, "_prepare_one", real)
+        rep = prepare([videos], tmp_path / "db")  # frames/ without a manifest: still resumable
+        assert len(rep.prepared) == 5
+
     def test_rerun_is_idempotent(self, videos, tmp_path):
         prepare([videos], tmp_path / "db")
         before = {p.name: os.stat(p).st_mtime_ns for p in (tmp_path / "db" / "frames").iterdir()}

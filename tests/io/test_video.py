@@ -114,6 +114,13 @@ class TestBadInput:
             return  # an mp4 cut before its index is unreadable: a clear error is right too
         assert len(fr) <= 12
 
+    def test_failed_finish_keeps_existing_file(self, tmp_path):
+        p = tmp_path / "keep.mp4"
+        p.write_bytes(b"precious")
+        with pytest.raises(VideoError, match="no frames"):
+            write_video(p, [])
+        assert p.read_bytes() == b"precious" and sorted(x.name for x in tmp_path.iterdir()) == ["keep.mp4"]
+
     def test_writer_is_atomic(self, tmp_path):
         p = tmp_path / "out.mp4"
         with pytest.raises(RuntimeError):

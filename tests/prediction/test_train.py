@@ -109,6 +109,10 @@ class TestBadInput:
         with pytest.raises(MotionTableError, match="does not match"):
             train_predictor(pred_db, other, cfg(tmp_path))
 
+    def test_truth_with_another_step(self, pred_db, tmp_path):
+        with pytest.raises(MotionTableError, match="step 3"):
+            train_predictor(pred_db, pred_db / "truth.parquet", cfg(tmp_path, dn=3, dc=3))
+
     def test_sequences_longer_than_videos(self, pred_db, tmp_path):
         with pytest.raises(UsageError, match="no sequences"):
             train_predictor(pred_db, pred_db / "truth.parquet", cfg(tmp_path, recall=60, dn=5))

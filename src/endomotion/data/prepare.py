@@ -130,12 +130,13 @@ def _prepare_one(vid: str, path: Path, out: Path, cfg: PrepareConfig, progress: 
                       circle.to_dict() if circle else None, found["box"].to_dict(), found["source"], extra)
 
 
-def _load_existing(out: Path) -> dict[str, VideoEntry]:
+def _load_existing(out: Path, cfg: PrepareConfig) -> dict[str, VideoEntry]:
     if not (out / MANIFEST).is_file():
         return {}
     db = FrameStore(out)
-    if tuple(db.size) != tuple(db.manifest.get("size", WORK_SIZE)):
-        return {}
+    if tuple(db.size) != tuple(cfg.size):
+        raise UsageError(f"{out}: holds frames at {db.size[1]}x{db.size[0]}, not {cfg.size[1]}x{cfg.size[0]}; "
+                         f"choose another --out")
     done = {}
     for e in db.videos():
         p = db.frame_path(e.id)
@@ -168,7 +169,7 @@ def prepare(inputs: list[str | Path], out: str | Path, config: PrepareConfig | N
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"{out}: exists and is not a directory")
-    if out.is_dir() and any(out.iterdir()) and not (out / MANIFEST).is_file():
+    if out.is_dir() and not (out / MANIFEST).is_file() and any(p.name != "frames" for p in out.iterdir()):
         raise UsageError(f"{out}: exists, is not empty and is not a database; choose another --out")
     videos = discover_videos(inputs, cfg.dataset)
     fixed = read_split_file(cfg.split_file) if cfg.split_file else None
@@ -176,7 +177,7 @@ def prepare(inputs: list[str | Path], out: str | Path, config: PrepareConfig | N
     for stale in (out / "frames").glob(".*.tmp*"):  # left by a killed run
         stale.unlink(missing_ok=True)
     report = PrepareReport(out)
-    entries = _load_existing(out)
+    entries = _load_existing(out, cfg)
     info = {"dataset": cfg.dataset, "crop": cfg.crop_mode(), "quality": cfg.quality, "producer": f"endomotion {__version__}"}
     for vid, path in videos:
         if vid in entries:
@@ -235,6 +236,11 @@ def _write_truth(out: Path, videos: list[tuple[str, Path]], entries: dict[str, V
             report.warnings.append(f"{vid}: ground truth ignored ({e})")
             continue
         t.video = np.full(len(t), vid, dtype=object)
+        side = _sidecar(path) or {}
+        if side.get("crop_box") != entries[vid].crop_box:  # truth is in the synthetic crop's coordinates
+            report.warnings.append(f"{vid}: ground truth not stored (the video was cropped differently from "
+                                   f"the crop its ground truth is expressed in; use --crop auto)")
+            continue
         if len(t) and (t.frame + t.step).max() >= entries[vid].frames:
             report.warnings.append(f"{vid}: ground truth ignored (it refers to frames beyond the video)")
             continue

@@ -198,5 +198,5 @@ def make_sampler(kind: str, anchors: np.ndarray, *, weight: float = 5.0, num_sam
         w = np.where(anchors, weight, 1.0)
         return WeightedRandomSampler(torch.from_numpy(w), num_samples or n, replacement=True, generator=g)
     if kind == "uniform":
-        return torch.utils.data.RandomSampler(range(n), generator=g)
+        return torch.utils.data.RandomSampler(range(n), num_samples=num_samples, generator=g)
     raise UsageError(f"unknown sampler {kind!r} (choose from {', '.join(SAMPLERS)})")

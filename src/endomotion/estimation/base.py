@@ -15,7 +15,7 @@ from typing import Protocol, runtime_checkable
 import torch
 from torch import Tensor
 
-__all__ = ["Estimator", "EstimatorOutput", "check_pair"]
+__all__ = ["Estimator", "EstimatorOutput", "check_pair", "network_of"]
 
 
 @dataclass
@@ -42,3 +42,13 @@ def check_pair(img_t: Tensor, img_tn: Tensor) -> None:
             raise ValueError(f"{name} must be float in [0, 1], got {x.dtype}")
     if img_t.shape != img_tn.shape:
         raise ValueError(f"img_t {tuple(img_t.shape)} and img_tn {tuple(img_tn.shape)} differ in shape")
+
+
+def network_of(estimator) -> torch.nn.Module | None:
+    """The estimator's batched network (``.model`` of the deep estimator, ``.module`` of the authors'
+    TorchScript adapter), or None for feature estimators, which run per pair on the CPU."""
+    for attr in ("model", "module"):
+        net = getattr(estimator, attr, None)
+        if isinstance(net, torch.nn.Module):
+            return net
+    return None

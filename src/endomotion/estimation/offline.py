@@ -12,6 +12,7 @@ atomically and the parts are removed.
 
 from __future__ import annotations
 
+import json
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,9 +25,10 @@ from torch.utils.data import DataLoader, Dataset, Sampler
 
 from .. import __version__
 from ..errors import EndomotionError, StoreError, UsageError
+from ..io.atomic import atomic_write_json
 from ..io.motion_table import MotionTable, read_motion_table, write_motion_table
 from ..io.store import FrameStore
-from .base import Estimator, EstimatorOutput
+from .base import Estimator, EstimatorOutput, network_of
 
 __all__ = ["EstimateConfig", "estimate_db", "PairDataset"]
 
@@ -99,8 +101,8 @@ class _EstimateModule(L.LightningModule):
     def __init__(self, estimator: Estimator, dataset: PairDataset, batch_size: int, num_workers: int, in_worker: bool):
         super().__init__()
         self.estimator = estimator
-        net = getattr(estimator, "model", None)
-        self.net = net if isinstance(net, torch.nn.Module) else None  # registered so Lightning moves it
+        self.net = network_of(estimator)  # registered so Lightning moves it; None for feature estimators
+        self.allow_zero_length_dataloader_with_multiple_devices = True  # a rank may have no pairs left
         self.dataset = dataset
         self.batch_size = batch_size
         self.num_workers = num_workers
@@ -212,9 +214,16 @@ def estimate_db(db_root: str | Path, estimator: Estimator, out: str | Path, conf
         stale.unlink(missing_ok=True)
     meta = {"producer": f"endomotion estimate {__version__}", "estimator": getattr(estimator, "name", type(estimator).__name__),
             "db": str(Path(db_root).name)}
+    fingerprint = {"estimator": meta["estimator"], "weights": str(getattr(estimator, "meta", {}).get("created", "")),
+                   "step": cfg.step, "frames": {v: db.num_frames(v) for v in videos}}
+    fp_path = parts / "fingerprint.json"
+    if fp_path.is_file() and json.loads(fp_path.read_text()) != fingerprint:
+        shutil.rmtree(parts)  # parts of another estimator, step or database: start over
+        parts.mkdir(parents=True)
+    atomic_write_json(fp_path, fingerprint)
     pending = [v for v in videos if not (parts / f"{v}.parquet").is_file() and _complete_parts(parts, v) is None]
     if pending:
-        in_worker = not isinstance(getattr(estimator, "model", None), torch.nn.Module)
+        in_worker = network_of(estimator) is None
         import os
         workers = cfg.num_workers if cfg.num_workers is not None else min(8, os.cpu_count() or 1)
         bs = cfg.batch_size or (8 if in_worker else 64)
@@ -226,6 +235,7 @@ def estimate_db(db_root: str | Path, estimator: Estimator, out: str | Path, conf
                             enable_progress_bar=cfg.progress, enable_model_summary=False,
                             use_distributed_sampler=False, callbacks=[_PartWriter(parts, ds, meta)])
         trainer.predict(module, return_predictions=False)
+        trainer.strategy.barrier()  # every rank's parts are written before rank 0 merges them
         if not trainer.is_global_zero:
             return None  # type: ignore[return-value]
     tables = []

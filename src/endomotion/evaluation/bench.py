@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from ..errors import StoreError
+from ..estimation.base import network_of
 from ..geometry import corner_norm, mean_pairwise_distance
 from ..io.motion_table import read_motion_table
 from ..io.store import FrameStore
@@ -128,7 +129,7 @@ def bench_estimators(db_root: str | Path, estimators: dict[str, object], *, pair
     seq_v = next((e.id for e in db.videos() if e.frames > 15 * step), None)
     rows: list[BenchRow] = []
     for name, est in estimators.items():
-        is_deep = isinstance(getattr(est, "model", None), torch.nn.Module)
+        is_deep = network_of(est) is not None
         batch = 32 if is_deep else 1
         for subset, sel in subsets.items():
             if sel.size == 0:

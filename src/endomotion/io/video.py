@@ -252,9 +252,14 @@ def sample_keyframes(path: str | os.PathLike, count: int) -> tuple[list[int], li
         tb = float(s.time_base) if s.time_base else 1.0 / fps
         start = s.start_time or 0
         keys: list[tuple[int, object]] = []
+        stride, seen = 1, 0
         try:
             for frame in c.decode(s):
-                keys.append((int(round(((frame.pts or 0) - start) * tb * fps)), frame))
+                if seen % stride == 0:
+                    keys.append((int(round(((frame.pts or 0) - start) * tb * fps)), frame))
+                    if len(keys) >= 2 * count:  # keep memory bounded: drop every other, sample half as often
+                        keys, stride = keys[::2], stride * 2
+                seen += 1
         except (av.FFmpegError, OSError):
             pass
         if not keys:
@@ -336,8 +341,10 @@ class VideoWriter:
                 self._container.close()
             elif exc_type is None:
                 raise VideoError(f"{self.path}: no frames to write")
-        finally:
-            self._ctx.__exit__(exc_type, exc, tb)
+        except BaseException as e:  # a failure while finishing: the target is left as it was
+            self._ctx.__exit__(type(e), e, e.__traceback__)
+            raise
+        self._ctx.__exit__(exc_type, exc, tb)
 
 
 def _format_for(path: Path) -> str | None:

@@ -23,6 +23,9 @@ class PairMotions:
     """Motions ``(T-1, 4, 2)`` of a sequence's consecutive frame pairs, looked up in a motion table."""
 
     def __init__(self, table: MotionTable, step: int):
+        if not (table.step == step).any():
+            raise MotionTableError(f"the motion table has no pairs with step {step} (its steps: "
+                                   f"{sorted(set(table.step.tolist()))}); it must match dn")
         self.step = step
         self.by_video: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         for v in table.videos():
@@ -81,11 +84,12 @@ class SequenceDataModule(L.LightningDataModule):
         store = FrameStore(self.db_root)
         self.table = motion if isinstance(motion, MotionTable) else read_motion_table(motion)
         self.train_videos = [e.id for e in store.videos("train")]
-        self.val_videos = [e.id for e in store.videos("val")] or [e.id for e in store.videos("test")]
+        self.val_videos = [e.id for e in store.videos("val")]
         if not self.train_videos:
             raise StoreError(f"{db}: no training videos (split 'train' is empty)")
         if not self.val_videos:
-            raise StoreError(f"{db}: no validation or test videos to validate on")
+            raise StoreError(f"{db}: no validation videos (split 'val' is empty); prepare with more videos or a "
+                             f"--split-file (the test split is never used to choose checkpoints)")
         missing = sorted(set(self.train_videos + self.val_videos) - set(self.table.videos()))
         if missing:
             raise MotionTableError(f"the motion table has no pairs of {', '.join(missing[:3])}"

@@ -10,7 +10,7 @@ from torch import Tensor
 
 from .. import WORK_SIZE
 from ..data.augment import SequenceGeometric, build_photometric, conjugate_duv
-from ..geometry import compose_sequence, mean_pairwise_distance, rescale_duv, rescale_homography
+from ..geometry import compose_sequence, corner_norm, mean_pairwise_distance, rescale_duv, rescale_homography
 from .config import PredictorTrainConfig
 from .loss import prediction_loss
 from .model import MotionPredictor
@@ -111,25 +111,40 @@ class PredictionModule(L.LightningModule):
         else:
             zero = pred.sum() * 0.0
             terms = {"loss": zero, "mpd": zero.detach(), "norm": zero.detach()}
-        n = int(valid.sum().clamp(min=1))
-        on_step = stage == "train"
-        kw = dict(on_step=on_step, on_epoch=True, sync_dist=not on_step)
-        self.log_dict({f"{stage}/loss": terms["loss"], f"{stage}/mpd": terms["mpd"], f"{stage}/pred_norm": terms["norm"]},
-                      prog_bar=not on_step, batch_size=n, **kw)
         with torch.no_grad():
-            o1 = taylor(hist, 1, cfg.preview, WORK_SIZE)
-            o2 = taylor(hist, 2, cfg.preview, WORK_SIZE)
-            per = {"mpd": mean_pairwise_distance(pred, target).mean(1),
-                   "taylor_o1": mean_pairwise_distance(o1, target).mean(1),
-                   "taylor_o2": mean_pairwise_distance(o2, target).mean(1)}
+            per = torch.stack([mean_pairwise_distance(pred, target).mean(1),
+                               mean_pairwise_distance(taylor(hist, 1, cfg.preview, WORK_SIZE), target).mean(1),
+                               mean_pairwise_distance(taylor(hist, 2, cfg.preview, WORK_SIZE), target).mean(1),
+                               corner_norm(pred).mean(1)], dim=1)  # (B, 4): mpd, o1, o2, |pred|
+        if stage == "train":
+            n = int(valid.sum().clamp(min=1))
+            logs = {"train/loss": terms["loss"], "train/mpd": terms["mpd"], "train/pred_norm": terms["norm"]}
             if valid.any():
-                self.log_dict({f"{stage}/{k}": v[valid].mean() for k, v in per.items() if k != "mpd"},
-                              batch_size=n, **kw)
+                logs.update({"train/taylor_o1": per[valid, 1].mean(), "train/taylor_o2": per[valid, 2].mean()})
+            self.log_dict(logs, on_step=True, on_epoch=True, batch_size=n)
+        else:  # sums and counts, reduced over ranks at the end of the epoch (no per-rank conditional syncs)
             anchor = batch["anchor"].to(valid.device) & valid
-            if stage != "train" and anchor.any():
-                self.log_dict({f"{stage}/{k}_anchor": v[anchor].mean() for k, v in per.items()},
-                              batch_size=int(anchor.sum()), **kw)
+            for row, m in ((0, valid), (1, anchor)):
+                self._val_acc[row, :4] += per[m].sum(0).to(self._val_acc)
+                self._val_acc[row, 4] += m.sum()
         return terms["loss"]
+
+    def on_validation_epoch_start(self) -> None:
+        self._val_acc = torch.zeros(2, 5, dtype=torch.float64, device=self.device)
+
+    def on_validation_epoch_end(self) -> None:
+        acc = self._val_acc
+        if self.trainer.world_size > 1:
+            acc = self.all_gather(acc).sum(0)
+        names = ("mpd", "taylor_o1", "taylor_o2", "pred_norm")
+        logs = {}
+        for row, suffix in ((0, ""), (1, "_anchor")):
+            n = acc[row, 4]
+            if n > 0:
+                logs.update({f"val/{k}{suffix}": (acc[row, j] / n).float() for j, k in enumerate(names)})
+        if "val/mpd" in logs:
+            logs["val/loss"] = logs["val/mpd"] + self.cfg.lam_sign * self.cfg.lam * logs["val/pred_norm"]
+        self.log_dict(logs, prog_bar=True, sync_dist=False)
 
     def training_step(self, batch, batch_idx):
         return self._step(batch, "train")

@@ -64,7 +64,8 @@ def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: Pr
         monitor = monitor[: -len("_anchor")]  # no anchor sequences in validation: fall back to all
     best = ModelCheckpoint(ckdir, filename="best", monitor=monitor, mode="min", save_top_k=1, save_last=False,
                            enable_version_counter=False)
-    last = ModelCheckpoint(ckdir, filename="last", save_top_k=1, every_n_epochs=1, enable_version_counter=False)
+    last = ModelCheckpoint(ckdir, filename="last", save_top_k=1, every_n_epochs=1, enable_version_counter=False,
+                           save_on_train_epoch_end=True)
     loggers = [CSVLogger(out, name="logs", version=0)]
     try:
         loggers.append(TensorBoardLogger(out, name="tb", version=0))
