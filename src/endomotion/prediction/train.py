@@ -43,7 +43,8 @@ def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: Pr
     """Train a :class:`~endomotion.prediction.model.MotionPredictor`; returns the run folder.
 
     The run folder holds ``config.yaml``, ``checkpoints/`` (``best.ckpt`` by ``cfg.monitor``, ``last.ckpt``
-    every epoch: a rerun resumes from it without losing finished epochs), ``logs/`` (CSV and TensorBoard) and
+    every epoch: a rerun resumes from it without losing finished epochs), ``logs/version_N`` (CSV, one per
+    start) and ``tb/`` (TensorBoard), and
     ``predictor.pt`` (the best model, :func:`~endomotion.prediction.checkpoint.load_predictor`).
     """
     from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint
@@ -66,9 +67,10 @@ def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: Pr
                            enable_version_counter=False)
     last = ModelCheckpoint(ckdir, filename="last", save_top_k=1, every_n_epochs=1, enable_version_counter=False,
                            save_on_train_epoch_end=True)
-    loggers = [CSVLogger(out, name="logs", version=0)]
+    # a new version folder per (re)start: a resumed run keeps the logs of its finished epochs
+    loggers = [CSVLogger(out, name="logs")]
     try:
-        loggers.append(TensorBoardLogger(out, name="tb", version=0))
+        loggers.append(TensorBoardLogger(out, name="tb"))
     except ModuleNotFoundError:
         pass
     trainer = L.Trainer(

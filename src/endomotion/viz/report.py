@@ -1,0 +1,214 @@
+"""A run directory's report: one self-contained HTML page (images inlined as data URIs, inline CSS, no
+external resources) and a Markdown twin."""
+
+from __future__ import annotations
+
+import base64
+import datetime as _dt
+import html
+import json
+import math
+import subprocess
+from pathlib import Path
+
+from ..errors import EndomotionError
+from ..io.atomic import atomic_write_text
+from ..utils.machine import machine_line
+
+__all__ = ["write_report", "library_commit", "find_figures"]
+
+_CSS = """
+body { font-family: system-ui, -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; margin: 2em auto;
+       max-width: 1100px; padding: 0 1em; color: #222; line-height: 1.4; }
+h1 { font-size: 1.6em; margin-bottom: 0.2em; } h2 { font-size: 1.2em; margin-top: 1.6em; border-bottom: 1px solid #ddd; }
+table { border-collapse: collapse; margin: 0.6em 0; font-size: 0.92em; }
+th, td { border: 1px solid #ccc; padding: 0.3em 0.7em; text-align: right; }
+th { background: #f2f2f2; } td:first-child, th:first-child { text-align: left; }
+td.best { font-weight: bold; background: #eef6ee; }
+.meta { color: #555; font-size: 0.9em; }
+pre { background: #f7f7f7; border: 1px solid #ddd; padding: 0.8em; overflow-x: auto; font-size: 0.85em; }
+figure { display: inline-block; margin: 0.6em 1em 0.6em 0; vertical-align: top; }
+img.figure-img { max-width: 100%; border: 1px solid #ddd; }
+figcaption { font-size: 0.85em; color: #555; text-align: center; }
+"""
+
+# Lets a headless browser test check that every figure decoded: on load, the body gets
+# data-images-loaded / data-images-total.
+_SCRIPT = """
+window.addEventListener('load', function () {
+  var imgs = document.querySelectorAll('img.figure-img');
+  var ok = 0;
+  for (var i = 0; i < imgs.length; i++) { if (imgs[i].complete && imgs[i].naturalWidth > 0) { ok++; } }
+  document.body.dataset.imagesLoaded = String(ok);
+  document.body.dataset.imagesTotal = String(imgs.length);
+});
+"""
+
+
+def library_commit() -> str:
+    """``git rev-parse HEAD`` in the package's source directory, or ``"unknown"``."""
+    src = Path(__file__).resolve().parents[1]
+    try:
+        r = subprocess.run(["git", "rev-parse", "HEAD"], cwd=src, capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    sha = r.stdout.strip()
+    return sha if r.returncode == 0 and sha else "unknown"
+
+
+def find_figures(run_dir: Path) -> list[Path]:
+    """Every PNG in ``run_dir`` and ``run_dir/figures/``, sorted by name within each folder."""
+    out: list[Path] = []
+    for d in (run_dir, run_dir / "figures"):
+        if d.is_dir():
+            out += sorted((p for p in d.glob("*.png") if p.is_file() and not p.name.startswith(".")),
+                          key=lambda p: p.name)
+    return out
+
+
+def _fmt(v, spec: str = ".2f") -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "–"
+    return format(v, spec)
+
+
+def _pct(v) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "–"
+    return f"{100 * v:+.1f} %"
+
+
+def _methods(results: dict) -> list[str]:
+    ms: list[str] = []
+    for s in results.get("subsets", {}).values():
+        for m in s.get("methods", {}):
+            if m not in ms:
+                ms.append(m)
+    return ms
+
+
+def _rows(results: dict) -> tuple[list[str], list[list[str]], list[list[bool]]]:
+    """Header, cells and 'best' flags of the results table (methods x subset statistics)."""
+    subsets = [s for s in ("anchor", "all") if s in results.get("subsets", {})]
+    subsets += [s for s in results.get("subsets", {}) if s not in subsets]
+    header = ["method"]
+    for s in subsets:
+        n = results["subsets"][s].get("n", "?")
+        header += [f"{s} MPD mean ± std (n={n})", f"{s} median", f"{s} vs O(1)"]
+    best = {}
+    for s in subsets:
+        means = [e.get("mean") for e in results["subsets"][s].get("methods", {}).values()]
+        means = [v for v in means if isinstance(v, (int, float)) and v == v]
+        best[s] = min(means) if means else None
+    cells, flags = [], []
+    for m in _methods(results):
+        row, fl = [m], [False]
+        for s in subsets:
+            e = results["subsets"][s].get("methods", {}).get(m, {})
+            mean = e.get("mean")
+            row += [f"{_fmt(mean)} ± {_fmt(e.get('std'))}", _fmt(e.get("median")), _pct(e.get("vs_taylor_o1"))]
+            fl += [best[s] is not None and mean == best[s], False, False]
+        cells.append(row)
+        flags.append(fl)
+    return header, cells, flags
+
+
+def _wilcoxon(results: dict) -> list[tuple[str, str, str, str]]:
+    out = []
+    for s, e in results.get("subsets", {}).items():
+        for k, w in e.get("wilcoxon", {}).items():
+            out.append((s, k, _fmt(w.get("statistic"), ".1f"), _fmt(w.get("p"), ".3g")))
+    return out
+
+
+def _read_results(run_dir: Path) -> dict:
+    p = run_dir / "results.json"
+    if not p.is_file():
+        raise EndomotionError(f"no results.json in {run_dir}: run `endomotion evaluate ... --out {run_dir}` first")
+    try:
+        results = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise EndomotionError(f"{p}: not readable JSON ({str(e).splitlines()[0]})") from None
+    if not isinstance(results, dict) or not isinstance(results.get("subsets"), dict):
+        raise EndomotionError(f"{p}: not a results.json of `endomotion evaluate` (no 'subsets')")
+    return results
+
+
+def write_report(run_dir: Path, *, title: str = "endomotion report") -> tuple[Path, Path]:
+    """Write ``run_dir/report.html`` (self-contained) and ``run_dir/report.md``.
+
+    Content: the results table(s) of ``results.json``, every PNG of ``run_dir`` and ``run_dir/figures/`` as a
+    figure captioned with its file name, ``config.yaml`` (if present), the machine/versions line and the data and
+    commit ids (the DB of ``results.json``, the library's git commit or ``unknown``).
+
+    Returns:
+        ``(html_path, md_path)``.
+
+    Raises:
+        EndomotionError: ``run_dir`` has no (readable) ``results.json``.
+    """
+    run_dir = Path(run_dir)
+    results = _read_results(run_dir)
+    figures = find_figures(run_dir)
+    config_path = run_dir / "config.yaml"
+    config = config_path.read_text(encoding="utf-8", errors="replace") if config_path.is_file() else None
+    versions = machine_line()
+    commit = library_commit()
+    db = str(results.get("db", "unknown"))
+    db_name = Path(db).name or db
+    created = _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z")
+    header, cells, flags = _rows(results)
+    wil = _wilcoxon(results)
+    sigma = results.get("sigma")
+    caption = (f"MPD in px at 240x320 against the {results.get('target', '?')} on split "
+               f"{results.get('split', '?')!r} (σ {_fmt(sigma)} px)")
+    ids = [("database", f"{db_name} ({db})" if db_name != db else db), ("library commit", commit),
+           ("library version", str(results.get("library_version", "unknown"))), ("run directory", str(run_dir))]
+
+    e = html.escape
+    h: list[str] = ["<!DOCTYPE html>", '<html lang="en">', "<head>", '<meta charset="utf-8">',
+                    '<meta name="viewport" content="width=device-width, initial-scale=1">',
+                    f"<title>{e(title)}</title>", f"<style>{_CSS}</style>", f"<script>{_SCRIPT}</script>",
+                    "</head>", "<body>", f"<h1>{e(title)}</h1>", f'<p class="meta">{e(run_dir.name)} · {e(created)}</p>',
+                    "<h2>Results</h2>", f"<p>{e(caption)}</p>", '<table id="results-table">',
+                    "<thead><tr>" + "".join(f"<th>{e(c)}</th>" for c in header) + "</tr></thead>", "<tbody>"]
+    for row, fl in zip(cells, flags):
+        h.append("<tr>" + "".join(f'<td class="best">{e(c)}</td>' if b else f"<td>{e(c)}</td>"
+                                  for c, b in zip(row, fl)) + "</tr>")
+    h += ["</tbody>", "</table>"]
+    if wil:
+        h += ["<p>Paired Wilcoxon signed-rank tests:</p>", '<table id="wilcoxon-table">',
+              "<thead><tr><th>subset</th><th>pair</th><th>statistic</th><th>p</th></tr></thead>", "<tbody>"]
+        h += ["<tr>" + "".join(f"<td>{e(c)}</td>" for c in r) + "</tr>" for r in wil]
+        h += ["</tbody>", "</table>"]
+    h.append("<h2>Figures</h2>")
+    if not figures:
+        h.append("<p>No figures (PNG files) in the run directory.</p>")
+    for p in figures:
+        name = p.relative_to(run_dir).as_posix()
+        data = base64.b64encode(p.read_bytes()).decode("ascii")
+        h.append(f'<figure><img class="figure-img" src="data:image/png;base64,{data}" alt="{e(name)}">'
+                 f"<figcaption>{e(name)}</figcaption></figure>")
+    h.append("<h2>Configuration</h2>")
+    h.append(f'<pre id="config">{e(config)}</pre>' if config is not None else "<p>No config.yaml in the run directory.</p>")
+    h += ["<h2>Versions and ids</h2>", '<table id="ids-table">', "<tbody>"]
+    h += [f"<tr><th>{e(k)}</th><td>{e(v)}</td></tr>" for k, v in [*ids, ("machine and versions", versions)]]
+    h += ["</tbody>", "</table>", "</body>", "</html>", ""]
+
+    md: list[str] = [f"# {title}", "", f"{run_dir.name} · {created}", "", "## Results", "", caption, "",
+                     "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    md += ["| " + " | ".join(f"**{c}**" if b else c for c, b in zip(row, fl)) + " |" for row, fl in zip(cells, flags)]
+    if wil:
+        md += ["", "Paired Wilcoxon signed-rank tests:", "", "| subset | pair | statistic | p |", "|---|---|---|---|"]
+        md += [f"| {' | '.join(r)} |" for r in wil]
+    md += ["", "## Figures", ""]
+    md += [f"![{p.relative_to(run_dir).as_posix()}]({p.relative_to(run_dir).as_posix()})" for p in figures] or \
+          ["No figures (PNG files) in the run directory."]
+    md += ["", "## Configuration", ""]
+    md += ["```yaml", config.rstrip("\n"), "```"] if config is not None else ["No config.yaml in the run directory."]
+    md += ["", "## Versions and ids", ""] + [f"- {k}: {v}" for k, v in ids] + [f"- machine and versions: {versions}", ""]
+
+    html_path, md_path = run_dir / "report.html", run_dir / "report.md"
+    atomic_write_text(html_path, "\n".join(h))
+    atomic_write_text(md_path, "\n".join(md))
+    return html_path, md_path
