@@ -187,7 +187,7 @@ def cmd_train(args) -> int:
 
 def cmd_evaluate(args) -> int:
     _quiet_lightning()
-    from .evaluation.evaluate import EvaluateConfig, evaluate, format_results, write_outputs
+    from .evaluation.evaluate import EvaluateConfig, evaluate, format_results, write_figures, write_outputs
 
     motion = args.motion or _default_motion(args.db)
     device = args.device or ("cuda" if _cuda() else "cpu")
@@ -195,7 +195,28 @@ def cmd_evaluate(args) -> int:
                   config=EvaluateConfig(split=args.split, target=args.target, device=device, checkpoint_names=args.names or []))
     paths = write_outputs(args.out, ev)
     print(format_results(ev["results"]))
-    print(f"\nresults: {paths['json']}  per sequence: {paths['parquet']}")
+    if (args.db / "labels.parquet").is_file():
+        from .evaluation.autolaparo import evaluate_autolaparo, format_autolaparo, plot_displacements
+        from .io.atomic import atomic_write_json
+
+        al = evaluate_autolaparo(args.db, args.checkpoint, motion=motion, device=device, names=args.names)
+        atomic_write_json(args.out / "autolaparo.json", {k: v for k, v in al.items() if k != "clips"})
+        plot_displacements(al, args.out / "autolaparo_displacement.png")
+        print("\n" + format_autolaparo(al))
+    write_figures(args.out, ev, args.db)
+    if not args.no_report:
+        from .viz.report import write_report
+        html, _ = write_report(args.out)
+        print(f"\nreport: {html}")
+    print(f"results: {paths['json']}  per sequence: {paths['parquet']}")
+    return 0
+
+
+def cmd_report(args) -> int:
+    from .viz.report import write_report
+
+    html, md = write_report(args.run_dir)
+    print(f"report: {html}\nsummary: {md}")
     return 0
 
 
@@ -368,7 +389,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="compare with the estimator's motion table or the synthetic ground truth")
     s.add_argument("--device")
     s.add_argument("--out", type=Path, default=Path("runs/evaluate"))
+    s.add_argument("--no-report", action="store_true", help="skip the HTML report")
     s.set_defaults(func=cmd_evaluate)
+
+    s = sub.add_parser("report", help="write the self-contained HTML report (and Markdown) of an evaluation folder",
+                       formatter_class=fmt)
+    s.add_argument("run_dir", type=Path, help="folder with results.json (the --out of evaluate)")
+    s.set_defaults(func=cmd_report)
 
     s = sub.add_parser("segments", help="find still-camera segments in a (feature-estimator) motion table -> CSV",
                        formatter_class=fmt)

@@ -50,3 +50,17 @@ class TestEvaluate:
         (tmp_path / "bad.pt").write_text("x")
         with pytest.raises(EndomotionError):
             evaluate(pred_db, [tmp_path / "bad.pt"], motion=pred_db / "truth.parquet", config=EvaluateConfig(split="val"))
+
+
+class TestFiguresAndReport:
+    def test_evaluate_cli_writes_figures_and_report(self, pred_db, ckpt, tmp_path):
+        from endomotion.cli import main
+        out = tmp_path / "eval"
+        rc = main(["evaluate", str(pred_db), "--checkpoint", str(ckpt), "--names", "r18", "--split", "train",
+                   "--motion", str(pred_db / "truth.parquet"), "--target", "truth", "--out", str(out)])
+        assert rc == 0
+        for f in ("results.json", "results.md", "per_sequence.parquet", "report.html", "report.md",
+                  "figures/results_bars.png", "figures/blend.png"):
+            assert (out / f).is_file(), f
+        html = (out / "report.html").read_text()
+        assert "results-table" in html and "r18" in html and "data:image/png;base64," in html

@@ -32,7 +32,7 @@ from ..prediction.data import PairMotions
 from ..prediction.taylor import taylor
 from .stats import motion_components
 
-__all__ = ["LABELS", "classify_labels", "evaluate_autolaparo", "plot_displacements"]
+__all__ = ["LABELS", "classify_labels", "evaluate_autolaparo", "format_autolaparo", "plot_displacements"]
 
 LABELS = tuple(AUTOLAPARO_LABELS[i] for i in range(7))
 
@@ -147,3 +147,12 @@ def plot_displacements(result: dict, path: str | Path, methods: list[str] | None
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
     plt.close(fig)
+
+
+def format_autolaparo(result: dict) -> str:
+    """Markdown: label accuracy per method and the clip count."""
+    n = len(result["clips"]["video"])
+    lines = [f"AutoLaparo labels at t = {result['at_seconds']:g} s ({n} clips, sigma {result['sigma']:.2f} px)", "",
+             "| method | label accuracy |", "|---|---|"]
+    lines += [f"| {m} | {100 * s['accuracy']:.1f} % |" for m, s in result["summary"].items()]
+    return "\n".join(lines)

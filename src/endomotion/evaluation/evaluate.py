@@ -105,10 +105,8 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
     if mprev > 1:
         from ..geometry import compose_sequence
         target = compose_sequence(target, WORK_SIZE)
-    cols: dict[str, np.ndarray] = {
-        "taylor_o1": mean_pairwise_distance(taylor(hist, 1, spec.preview), target).mean(1).numpy(),
-        "taylor_o2": mean_pairwise_distance(taylor(hist, 2, spec.preview), target).mean(1).numpy(),
-    }
+    predictions = {"taylor_o1": taylor(hist, 1, spec.preview), "taylor_o2": taylor(hist, 2, spec.preview)}
+    cols: dict[str, np.ndarray] = {k: mean_pairwise_distance(v, target).mean(1).numpy() for k, v in predictions.items()}
     names = cfg.checkpoint_names or []
     for j, (model, meta) in enumerate(models):
         name = names[j] if j < len(names) else meta["backbone"]
@@ -122,11 +120,12 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
                 x = batch["recall"].to(cfg.device).float().div_(255.0)
                 preds.append(rescale_duv(model(x).float(), size, WORK_SIZE).cpu())
         pred = torch.cat(preds)
+        predictions[name] = pred
         cols[name] = mean_pairwise_distance(pred, target).mean(1).numpy()
     per = {"video": index.video.astype(str), "frame": spec.last_recall(index.start).astype(np.int64),
            "anchor": anchors, "valid": ok, **cols}
-    return {"per_sequence": per, "results": summarize(per, list(cols), target=cfg.target, sigma=sigma,
-                                                       split=cfg.split, db=str(db_root))}
+    return {"per_sequence": per, "predictions": predictions, "target": target, "index": index,
+            "results": summarize(per, list(cols), target=cfg.target, sigma=sigma, split=cfg.split, db=str(db_root))}
 
 
 def summarize(per: dict, methods: list[str], *, target: str, sigma: float, split: str, db: str) -> dict:
@@ -186,3 +185,40 @@ def write_outputs(out: str | Path, evaluation: dict) -> dict[str, Path]:
     with atomic_path(out / "per_sequence.parquet") as tmp:
         pq.write_table(pa.table(cols), tmp)
     return {"json": out / "results.json", "md": out / "results.md", "parquet": out / "per_sequence.parquet"}
+
+
+def write_figures(out: str | Path, evaluation: dict, db_root: str | Path, *, seconds: int = 4) -> list[Path]:
+    """Figures of an evaluation in ``out/figures``: MPD bars, and blends of the most-moving anchor sequence
+    (the view predicted from the last recall frame, yellow, over the actual next view, blue: the paper's
+    Fig. 5) for every method side by side, plus an mp4 of the blends along that video."""
+    from ..viz.blend import prediction_blend, side_by_side, write_blend_png, write_blend_video
+    from ..viz.plots import plot_results_bars
+
+    out = Path(out) / "figures"
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [plot_results_bars(evaluation["results"], out / "results_bars.png")]
+    per, preds, index = evaluation["per_sequence"], evaluation["predictions"], evaluation["index"]
+    norm = evaluation["target"][:, 0].flatten(1).norm(dim=1).numpy()
+    cand = np.flatnonzero(per["anchor"] & per["valid"])
+    if cand.size == 0:
+        cand = np.flatnonzero(per["valid"])
+    if cand.size == 0:
+        return paths
+    db = FrameStore(db_root)
+    dn = index.spec.dn
+    methods = [m for m in preds if m != "taylor_o2"]
+
+    def panel(i: int) -> np.ndarray:
+        v, t = str(per["video"][i]), int(per["frame"][i])
+        f = db.read(v, [t, t + dn])
+        return side_by_side([prediction_blend(f[0], f[1], preds[m][i, 0]) for m in methods] +
+                            [prediction_blend(f[0], f[1], evaluation["target"][i, 0])],
+                            [*methods, f"target ({evaluation['results']['target']})"])
+
+    best = int(cand[np.argmax(norm[cand])])
+    paths.append(write_blend_png(out / "blend.png", panel(best)))
+    same = np.flatnonzero(per["video"] == per["video"][best])
+    around = same[np.abs(same - best) <= seconds * 5 // 2][: seconds * 5]
+    if len(around) > 1:
+        paths.append(write_blend_video(out / "blend.mp4", [panel(int(i)) for i in around], fps=5))
+    return paths

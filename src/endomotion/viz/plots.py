@@ -111,6 +111,7 @@ def plot_training_curves(metrics_csv: str | os.PathLike | list, out_png: str | o
         EndomotionError: a file is missing, or it holds neither validation MPD nor a training loss.
     """
     from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
 
     rows = read_metrics(metrics_csv)
     val = [(lbl, c, ls, *_per_epoch(rows, col)) for col, lbl, c, ls in _VAL_SERIES]
@@ -121,18 +122,19 @@ def plot_training_curves(metrics_csv: str | os.PathLike | list, out_png: str | o
     if not val and not loss_step and not loss_epoch[0]:
         raise EndomotionError(f"{_metric_files(metrics_csv)[0]}: no val/mpd or train/loss columns to plot")
 
-    fig = Figure(figsize=(11, 4.2))
+    fig = Figure(figsize=(11, 4.8))
     ax1, ax2 = fig.subplots(1, 2)
     for lbl, c, ls, es, vs in val:
         ax1.plot(es, vs, ls, color=c, marker="o" if ls == "-" else None, ms=3, label=lbl)
     if train_mpd[0]:
-        ax1.plot(*train_mpd, "-", color="tab:gray", alpha=0.6, label="predictor (train)")
+        ax1.plot(*train_mpd, "-", color="tab:gray", alpha=0.6, label="predictor (train, epoch)")
     ax1.set_xlabel("epoch")
+    ax1.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax1.set_ylabel("MPD [px]")
     ax1.set_title("validation MPD")
     ax1.grid(alpha=0.3)
     if val or train_mpd[0]:
-        ax1.legend(fontsize=7)
+        ax1.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3, frameon=False)
     else:
         ax1.text(0.5, 0.5, "no validation metrics", ha="center", va="center", transform=ax1.transAxes)
 
@@ -156,7 +158,7 @@ def plot_training_curves(metrics_csv: str | os.PathLike | list, out_png: str | o
     ax2.set_title("training loss")
     ax2.grid(alpha=0.3)
     if loss_step or loss_epoch[0]:
-        ax2.legend(fontsize=7)
+        ax2.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
     else:
         ax2.text(0.5, 0.5, "no training loss", ha="center", va="center", transform=ax2.transAxes)
     fig.tight_layout()
