@@ -1,8 +1,9 @@
 """``endomotion demo``: the whole pipeline on the embedded default (synthetic laparoscopy), or on your videos.
 
-Stages that exist so far: synthesize -> prepare -> estimate camera motion (shipped deep estimator) ->
-motion statistics (and the estimator's error against the synthetic ground truth) -> summary. Each stage is
-resumable: rerunning the demo reuses what a previous run finished.
+Stages: synthesize -> prepare -> estimate camera motion (shipped deep estimator) -> motion statistics (and the
+estimator's error against the synthetic ground truth) -> train the ``demo`` predictor preset -> evaluate it
+against Taylor O(1)/O(2) on the test videos -> HTML report. Each stage is resumable: rerunning the demo
+reuses what a previous run finished.
 """
 
 from __future__ import annotations
@@ -53,7 +54,7 @@ def run_demo(out: str | Path, *, videos: list[Path] | None = None, seed: int = 0
             inputs = [Path(v) for v in videos]
             split_file = None
         else:
-            _say(f"[1/4] synthesising {cfg.train_videos + cfg.val_videos + cfg.test_videos} laparoscopy videos "
+            _say(f"[1/7] synthesising {cfg.train_videos + cfg.val_videos + cfg.test_videos} laparoscopy videos "
                  f"({cfg.seconds:g} s, {cfg.size[1]}x{cfg.size[0]}) in {out / 'videos'}")
             scfg = SynthConfig(size=cfg.size, fps=cfg.fps, seconds=cfg.seconds)
             splits: dict[str, str] = {}
@@ -66,7 +67,7 @@ def run_demo(out: str | Path, *, videos: list[Path] | None = None, seed: int = 0
             inputs = [out / "videos"]
             timings["synth"] = time.perf_counter() - t0
         t1 = time.perf_counter()
-        _say(f"[2/4] preparing the frame database in {out / 'db'}")
+        _say(f"[2/7] preparing the frame database in {out / 'db'}")
         rep = prepare(inputs, out / "db", PrepareConfig(split_file=str(split_file) if split_file else None),
                       progress=progress)
         timings["prepare"] = time.perf_counter() - t1
@@ -74,8 +75,15 @@ def run_demo(out: str | Path, *, videos: list[Path] | None = None, seed: int = 0
     motion, est_name = _estimate(out / "db")
     timings["estimate"] = time.perf_counter() - t2
     stats_summary = _stats(out, motion)
+    t3 = time.perf_counter()
+    run = _train(out, motion, quick)
+    timings["train"] = time.perf_counter() - t3
+    t4 = time.perf_counter()
+    results, report = _evaluate(out, run, motion, videos is None)
+    timings["evaluate"] = time.perf_counter() - t4
     summary = {"db": str(rep.db), "videos": len(rep.splits), "frames": rep.frames, "splits": rep.splits,
-               "failed": rep.failed, "estimator": est_name, "motion": str(motion), **stats_summary, "timings_s": {k: round(v, 2) for k, v in timings.items()},
+               "failed": rep.failed, "estimator": est_name, "motion": str(motion), **stats_summary, "run": str(run),
+               "report": str(report), "results": results, "timings_s": {k: round(v, 2) for k, v in timings.items()},
                "total_s": round(time.perf_counter() - t0, 2)}
     atomic_write_json(out / "summary.json", summary)
     counts = {s: sum(1 for v in rep.splits.values() if v == s) for s in ("train", "val", "test")}
@@ -88,6 +96,7 @@ def run_demo(out: str | Path, *, videos: list[Path] | None = None, seed: int = 0
               f"over {e['n']} pairs")
     print(f"motion: {100 * summary['static_fraction']:.1f} % static (sigma {summary['sigma']:.2f} px); "
           f"chart {out / 'motion_stats.png'}")
+    print(f"report: {report}")
     for vid, why in rep.failed.items():
         print(f"failed: {vid}: {why}", file=sys.stderr)
     return 0
@@ -102,10 +111,49 @@ def _estimate(db: Path) -> tuple[Path, str]:
         _say("note: no shipped estimator checkpoint found; using SIFT + RANSAC")
     est = make_estimator(name)
     out = db / f"motion_{name}_step5.parquet"
-    _say(f"[3/4] estimating camera motion with {est.name} -> {out}")
+    _say(f"[3/7] estimating camera motion with {est.name} -> {out}")
     if not out.is_file():
         estimate_db(db, est, out, EstimateConfig(step=5, devices=1))
     return out, est.name
+
+
+def _train(out: Path, motion: Path, quick: bool) -> Path:
+    from .config import load_preset
+    from .prediction.train import train_predictor
+
+    run = out / "run"
+    _say(f"[5/7] training the demo predictor (preset demo) -> {run}")
+    if (run / "predictor.pt").is_file():
+        return run
+    options = load_preset("demo")
+    options.update(out_dir=str(run), progress_bar=True)
+    if quick:
+        options.update(epochs=1, limit_train_batches=2, limit_val_batches=2, recall=4)
+    train_predictor(out / "db", motion, options, command="endomotion demo")
+    return run
+
+
+def _evaluate(out: Path, run: Path, motion: Path, synthetic: bool) -> tuple[dict, Path]:
+    from .evaluation.evaluate import EvaluateConfig, evaluate, format_results, write_figures, write_outputs
+    from .viz.plots import plot_training_curves
+    from .viz.report import write_report
+
+    ev_dir = out / "evaluation"
+    target = "truth" if synthetic and (out / "db" / "truth.parquet").is_file() else "estimator"
+    _say(f"[6/7] evaluating on the test videos against the {target} -> {ev_dir}")
+    ev = evaluate(out / "db", [run / "predictor.pt"], motion=motion,
+                  config=EvaluateConfig(split="test", target=target, checkpoint_names=["predictor"]))
+    write_outputs(ev_dir, ev)
+    write_figures(ev_dir, ev, out / "db")
+    logs = sorted((run / "logs").glob("version_*/metrics.csv"))
+    if logs:
+        plot_training_curves(logs, ev_dir / "figures" / "training_curves.png")
+    (out / "motion_stats.png").is_file() and (ev_dir / "figures" / "motion_stats.png").write_bytes(
+        (out / "motion_stats.png").read_bytes())
+    _say("[7/7] report")
+    html, _ = write_report(ev_dir, title="endomotion demo")
+    print(format_results(ev["results"]))
+    return ev["results"], html
 
 
 def _stats(out: Path, motion: Path) -> dict:
@@ -116,7 +164,7 @@ def _stats(out: Path, motion: Path) -> dict:
     from .geometry import mean_pairwise_distance
     from .io.motion_table import read_motion_table
 
-    _say("[4/4] motion statistics")
+    _say("[4/7] motion statistics")
     table = read_motion_table(motion)
     stats = motion_distribution(table)
     plot_distribution(stats, out / "motion_stats.png", title="camera motion (estimated)")
