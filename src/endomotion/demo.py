@@ -8,6 +8,7 @@ reuses what a previous run finished.
 
 from __future__ import annotations
 
+import shutil
 import sys
 import time
 from dataclasses import dataclass
@@ -148,8 +149,8 @@ def _evaluate(out: Path, run: Path, motion: Path, synthetic: bool) -> tuple[dict
     logs = sorted((run / "logs").glob("version_*/metrics.csv"))
     if logs:
         plot_training_curves(logs, ev_dir / "figures" / "training_curves.png")
-    (out / "motion_stats.png").is_file() and (ev_dir / "figures" / "motion_stats.png").write_bytes(
-        (out / "motion_stats.png").read_bytes())
+    if (out / "motion_stats.png").is_file():  # the report shows every figure of the evaluation folder
+        shutil.copyfile(out / "motion_stats.png", ev_dir / "figures" / "motion_stats.png")
     _say("[7/7] report")
     html, _ = write_report(ev_dir, title="endomotion demo")
     print(format_results(ev["results"]))
