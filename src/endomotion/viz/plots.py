@@ -130,13 +130,7 @@ def plot_training_curves(metrics_csv: str | os.PathLike | list, out_png: str | o
         ax1.plot(*train_mpd, "-", color="tab:gray", alpha=0.6, label="predictor (train, epoch)")
     ax1.set_xlabel("epoch")
     ax1.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax1.set_ylabel("MPD [px]")
-    ax1.set_title("validation MPD")
-    ax1.grid(alpha=0.3)
-    if val or train_mpd[0]:
-        ax1.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3, frameon=False)
-    else:
-        ax1.text(0.5, 0.5, "no validation metrics", ha="center", va="center", transform=ax1.transAxes)
+    _finish(ax1, "validation MPD", "MPD [px]", bool(val or train_mpd[0]), "no validation metrics", ncol=3)
 
     if loss_step:
         st, lv = zip(*sorted(loss_step))
@@ -154,15 +148,20 @@ def plot_training_curves(metrics_csv: str | os.PathLike | list, out_png: str | o
             xs = loss_epoch[0]
             ax2.set_xlabel("epoch")
         ax2.plot(xs, loss_epoch[1], "o-", color="tab:olive", ms=3, label="train loss (epoch)")
-    ax2.set_ylabel("loss")
-    ax2.set_title("training loss")
-    ax2.grid(alpha=0.3)
-    if loss_step or loss_epoch[0]:
-        ax2.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
-    else:
-        ax2.text(0.5, 0.5, "no training loss", ha="center", va="center", transform=ax2.transAxes)
+    _finish(ax2, "training loss", "loss", bool(loss_step or loss_epoch[0]), "no training loss", ncol=2)
     fig.tight_layout()
     return _save(fig, out_png)
+
+
+def _finish(ax, title: str, ylabel: str, has_data: bool, empty_text: str, *, ncol: int) -> None:
+    """Title, label, grid, and a legend below the axes (or a note where there is nothing to show)."""
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    if has_data:
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=ncol, frameon=False)
+    else:
+        ax.text(0.5, 0.5, empty_text, ha="center", va="center", transform=ax.transAxes)
 
 
 def plot_results_bars(results: dict, out_png: str | os.PathLike) -> Path:
