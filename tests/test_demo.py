@@ -17,3 +17,13 @@ def test_quick_demo(tmp_path):
     assert (tmp_path / "evaluation" / "report.html").is_file()
     # resumable: a rerun reuses every finished stage
     assert main(["demo", "--quick", "--out", str(tmp_path)]) == 0
+
+
+def test_demo_on_too_few_user_videos_stops_after_statistics(tmp_path):
+    from endomotion.data.synth import SynthConfig, synthesize
+
+    synthesize(tmp_path / "mine", videos=1, seconds=1.5, seed=3, config=SynthConfig(size=(180, 320), seconds=1.5))
+    out = tmp_path / "run"
+    assert main(["demo", "--video", str(tmp_path / "mine" / "synth_000.mp4"), "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["report"] is None and summary["videos"] == 1 and (out / "motion_stats.png").is_file()

@@ -76,15 +76,22 @@ def run_demo(out: str | Path, *, videos: list[Path] | None = None, seed: int = 0
     motion, est_name = _estimate(out / "db")
     timings["estimate"] = time.perf_counter() - t2
     stats_summary = _stats(out, motion)
-    t3 = time.perf_counter()
-    run = _train(out, motion, quick)
-    timings["train"] = time.perf_counter() - t3
-    t4 = time.perf_counter()
-    results, report = _evaluate(out, run, motion, videos is None)
-    timings["evaluate"] = time.perf_counter() - t4
+    run = report = results = None
+    missing = [s for s in ("train", "val", "test") if s not in set(rep.splits.values())]
+    if missing:  # a handful of user videos cannot be split by video
+        _say(f"note: no {' and no '.join(missing)} videos (give at least 5 videos to split by video); "
+             f"stopping after the motion statistics")
+    else:
+        t3 = time.perf_counter()
+        run = _train(out, motion, quick)
+        timings["train"] = time.perf_counter() - t3
+        t4 = time.perf_counter()
+        results, report = _evaluate(out, run, motion, videos is None)
+        timings["evaluate"] = time.perf_counter() - t4
     summary = {"db": str(rep.db), "videos": len(rep.splits), "frames": rep.frames, "splits": rep.splits,
-               "failed": rep.failed, "estimator": est_name, "motion": str(motion), **stats_summary, "run": str(run),
-               "report": str(report), "results": results, "timings_s": {k: round(v, 2) for k, v in timings.items()},
+               "failed": rep.failed, "estimator": est_name, "motion": str(motion), **stats_summary,
+               "run": str(run) if run else None, "report": str(report) if report else None, "results": results,
+               "timings_s": {k: round(v, 2) for k, v in timings.items()},
                "total_s": round(time.perf_counter() - t0, 2)}
     atomic_write_json(out / "summary.json", summary)
     counts = {s: sum(1 for v in rep.splits.values() if v == s) for s in ("train", "val", "test")}
@@ -97,7 +104,8 @@ def run_demo(out: str | Path, *, videos: list[Path] | None = None, seed: int = 0
               f"over {e['n']} pairs")
     print(f"motion: {100 * summary['static_fraction']:.1f} % static (sigma {summary['sigma']:.2f} px); "
           f"chart {out / 'motion_stats.png'}")
-    print(f"report: {report}")
+    if report is not None:
+        print(f"report: {report}")
     for vid, why in rep.failed.items():
         print(f"failed: {vid}: {why}", file=sys.stderr)
     return 0
