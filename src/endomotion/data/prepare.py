@@ -10,7 +10,7 @@ skipped. Splits are assigned by video once all videos are in.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np

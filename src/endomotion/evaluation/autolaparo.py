@@ -21,16 +21,16 @@ import torch
 
 from .. import WORK_SIZE
 from ..data.datasets import AUTOLAPARO_LABELS
-from ..data.sequences import SequenceSpec
+from ..data.sequences import SequenceSpec, resize_frames
 from ..errors import EndomotionError, StoreError
-from ..geometry import center_displacement
+from ..geometry import center_displacement, rescale_duv
 from ..io.atomic import atomic_path
 from ..io.motion_table import MotionTable, read_motion_table
 from ..io.store import FrameStore
 from ..prediction.checkpoint import load_predictor
 from ..prediction.data import PairMotions
 from ..prediction.taylor import taylor
-from .stats import motion_components
+from .stats import motion_components, sigma_of
 
 __all__ = ["LABELS", "classify_labels", "evaluate_autolaparo", "format_autolaparo", "plot_displacements"]
 
@@ -64,8 +64,6 @@ def evaluate_autolaparo(db_root: str | Path, checkpoints: list[str | Path], *, m
         StoreError: the DB has no ``labels.parquet``. EndomotionError: labels that match no clip, clips too
         short for a sequence ending at ``at_seconds``.
     """
-    from ..data.sequences import resize_frames
-
     db = FrameStore(db_root)
     lp = Path(db_root) / "labels.parquet"
     if not lp.is_file():
@@ -82,7 +80,6 @@ def evaluate_autolaparo(db_root: str | Path, checkpoints: list[str | Path], *, m
     if sigma is None:
         sigma = next((float(m["sigma"]) for _, m in models if m.get("sigma")), None)
     if sigma is None:
-        from .stats import sigma_of
         sigma = sigma_of(table.duv[table.valid])
     motions = PairMotions(table, spec.dn)
     rows = {"video": [], "label": [], "frame": []}
@@ -111,7 +108,6 @@ def evaluate_autolaparo(db_root: str | Path, checkpoints: list[str | Path], *, m
                 s = f - (spec.recall - 1) * spec.dn
                 fr = resize_frames(db.read(v, s + np.arange(spec.recall) * spec.dn), size)
                 x = torch.from_numpy(fr).permute(0, 3, 1, 2)[None].float().div_(255).to(device)
-                from ..geometry import rescale_duv
                 out.append(rescale_duv(model(x)[0, 0].float().cpu()[None], size, WORK_SIZE)[0])
         preds[name] = torch.stack(out)
     true = np.array(rows["label"])

@@ -10,7 +10,6 @@ training split, stored in its checkpoint, or from this DB's training split).
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,8 +22,8 @@ from torch.utils.data import DataLoader
 from .. import WORK_SIZE, __version__
 from ..data.sequences import SequenceDataset, SequenceIndex, SequenceSpec, anchor_mask, sigma_from_table
 from ..errors import EndomotionError, StoreError, UsageError
-from ..geometry import mean_pairwise_distance, rescale_duv
-from ..io.atomic import atomic_path, atomic_write_json
+from ..geometry import compose_sequence, mean_pairwise_distance, rescale_duv
+from ..io.atomic import atomic_path, atomic_write_json, atomic_write_text
 from ..io.motion_table import MotionTable, read_motion_table
 from ..io.store import FrameStore
 from ..prediction.checkpoint import load_predictor
@@ -103,7 +102,6 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
     target = torch.from_numpy(np.nan_to_num(duv_pairs[:, spec.recall - 1 :]))
     ok = valid_pairs[:, k0:].all(axis=1)
     if mprev > 1:
-        from ..geometry import compose_sequence
         target = compose_sequence(target, WORK_SIZE)
     predictions = {"taylor_o1": taylor(hist, 1, spec.preview), "taylor_o2": taylor(hist, 2, spec.preview)}
     cols: dict[str, np.ndarray] = {k: mean_pairwise_distance(v, target).mean(1).numpy() for k, v in predictions.items()}
@@ -179,7 +177,6 @@ def write_outputs(out: str | Path, evaluation: dict) -> dict[str, Path]:
     out.mkdir(parents=True, exist_ok=True)
     per = evaluation["per_sequence"]
     atomic_write_json(out / "results.json", evaluation["results"])
-    from ..io.atomic import atomic_write_text
     atomic_write_text(out / "results.md", format_results(evaluation["results"]) + "\n")
     cols = {k: pa.array(v) for k, v in per.items()}
     with atomic_path(out / "per_sequence.parquet") as tmp:

@@ -10,7 +10,6 @@ import lightning as L
 import torch
 
 from ..config import from_dict, to_dict
-from ..errors import ConfigError
 from ..io.atomic import atomic_write_text
 from .checkpoint import save_predictor
 from .config import PredictorTrainConfig
