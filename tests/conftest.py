@@ -60,3 +60,28 @@ def pred_db(tmp_path_factory):
 TINY = dict(backbone="resnet18", input_size=[48, 64], recall=4, preview=1, dn=2, dc=2, sampler="uniform",
             targets="truth", epochs=1, batch_size=8, lr=1e-3, milestones=[100], num_workers=0, precision="32",
             accelerator="cpu", devices=1, progress_bar=False, monitor="val/mpd")
+
+
+def last_motion_predictor(recall: int = 4, backbone: str = "resnet18"):
+    """A history predictor wired by hand to output its last input motion (Taylor O(0)), ignoring the frames:
+    a known answer for the history plumbing (ReLUs pass ``[d, -d]``, the head takes their difference)."""
+    import torch
+
+    from endomotion.prediction.model import MotionPredictor
+
+    m = MotionPredictor(backbone, recall, 1, history=True).eval()
+    k = 8 * (recall - 1)
+    with torch.no_grad():
+        for p in list(m.history_net.parameters()) + list(m.head.parameters()):
+            p.zero_()
+        l1, l2 = m.history_net[0], m.history_net[2]
+        eye = torch.eye(8)
+        l1.weight[:8, k - 8 :] = eye
+        l1.weight[8:16, k - 8 :] = -eye
+        l2.weight[:16, :16] = torch.eye(16)
+        h1, h2 = m.head[0], m.head[2]
+        f = h1.in_features - l2.out_features  # image features come first
+        h1.weight[:16, f : f + 16] = torch.eye(16)
+        h2.weight[:, :8] = eye
+        h2.weight[:, 8:16] = -eye
+    return m

@@ -110,7 +110,6 @@ class TestWork:
     def test_fov_no_circle(self, tmp_path):
         import numpy as np
         from endomotion.io.video import write_video
-        rng = np.random.default_rng(0)
         write_video(tmp_path / "flat.mp4", [np.full((120, 160, 3), 128, np.uint8)] * 3)
         r = run("fov", tmp_path / "flat.mp4")
         assert r.returncode == 0 and json.loads(r.stdout) == {"circle": None}

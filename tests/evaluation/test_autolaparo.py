@@ -8,7 +8,7 @@ import torch
 
 from endomotion.errors import EndomotionError, StoreError
 from endomotion.evaluation.autolaparo import LABELS, classify_labels, evaluate_autolaparo, plot_displacements
-from endomotion.geometry import homography_to_duv
+from endomotion.geometry import center_displacement, homography_to_duv
 from endomotion.io.motion_table import read_motion_table
 from endomotion.io.store import FrameStore
 from endomotion.prediction.checkpoint import save_predictor
@@ -49,9 +49,20 @@ class TestEvaluate:
     def test_truth_classifies_perfectly(self, al_db, tmp_path):
         ck = tmp_path / "p.pt"
         save_predictor(ck, MotionPredictor("resnet18", recall=4), {"dn": 2, "input_size": [48, 64], "sigma": 1.0})
-        res = evaluate_autolaparo(al_db, [ck], motion=al_db / "truth.parquet", at_seconds=2.4, names=["r18"])
+        from ..conftest import last_motion_predictor
+        ck0 = tmp_path / "o0.pt"
+        save_predictor(ck0, last_motion_predictor(recall=4), {"dn": 2, "input_size": [48, 64], "sigma": 1.0})
+        res = evaluate_autolaparo(al_db, [ck, ck0], motion=al_db / "truth.parquet", at_seconds=2.4,
+                                  names=["r18", "o0"])
         assert res["summary"]["estimator"]["accuracy"] == 1.0  # the "estimator" here is the truth itself
-        assert set(res["summary"]) == {"estimator", "taylor_o1", "r18"}
+        assert set(res["summary"]) == {"estimator", "taylor_o1", "r18", "o0"}
+        # the history predictor gets each clip's own recall motions: it repeats the last one (f - dn -> f)
+        truth = read_motion_table(al_db / "truth.parquet")
+        last = np.stack([truth.duv[truth.lookup(v, np.array([f - 2]), 2)[0]]
+                         for v, f in zip(res["clips"]["video"], res["clips"]["frame"])])
+        d = center_displacement(torch.from_numpy(last), (240, 320), normalize=True).numpy()
+        np.testing.assert_allclose(res["clips"]["o0_dx"], d[:, 0], atol=1e-4)
+        np.testing.assert_allclose(res["clips"]["o0_dy"], d[:, 1], atol=1e-4)
         conf = np.array(res["summary"]["r18"]["confusion"])
         assert conf.shape == (7, 7) and conf.sum() == 3
         plot_displacements(res, tmp_path / "box.png")

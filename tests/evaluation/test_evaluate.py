@@ -35,6 +35,25 @@ class TestEvaluate:
         assert {"video", "frame", "anchor", "taylor_o1", "taylor_o2", "r18"} <= set(t.column_names)
         assert "| r18 |" in paths["md"].read_text()
 
+    def test_history_predictor_sees_each_sequences_recall_motions(self, pred_db, tmp_path):
+        """A predictor wired to repeat its last input motion must reproduce each sequence's last recall motion."""
+        import torch
+
+        from endomotion.io.motion_table import read_motion_table
+        from endomotion.prediction.data import PairMotions
+
+        from ..conftest import last_motion_predictor
+
+        ck = tmp_path / "o0.pt"
+        save_predictor(ck, last_motion_predictor(recall=4), {"dn": 2, "input_size": [48, 64], "sigma": 1.0})
+        ev = evaluate(pred_db, [ck], motion=pred_db / "truth.parquet",
+                      config=EvaluateConfig(split="train", target="truth", num_workers=0, batch_size=5,
+                                            checkpoint_names=["o0"]))
+        idx, motions = ev["index"], PairMotions(read_motion_table(pred_db / "truth.parquet"), 2)
+        last = np.stack([motions(str(idx.video[i]), idx.frame_indices(i))[0][2] for i in range(len(idx))])
+        torch.testing.assert_close(ev["predictions"]["o0"][:, 0], torch.from_numpy(np.nan_to_num(last)),
+                                   atol=1e-3, rtol=1e-4)
+
     def test_taylor_is_exact_on_constant_velocity(self):
         per = {"valid": np.ones(20, bool), "anchor": np.r_[np.ones(10, bool), np.zeros(10, bool)],
                "taylor_o1": np.linspace(1, 2, 20), "taylor_o2": np.linspace(2, 3, 20), "m": np.linspace(0.5, 1, 20)}

@@ -6,9 +6,11 @@ import torch
 from endomotion.errors import EndomotionError
 from endomotion.prediction.checkpoint import load_predictor, save_predictor
 from endomotion.prediction.loss import prediction_loss
-from endomotion.prediction.model import MotionPredictor
+from endomotion.prediction.model import MotionPredictor, predict
 from endomotion.prediction.module import needed_pairs
 from endomotion.prediction.taylor import taylor, taylor_o1, taylor_o2
+
+from ..conftest import last_motion_predictor
 
 
 class TestModel:
@@ -38,6 +40,46 @@ class TestModel:
             MotionPredictor("resnet18", recall=4)(torch.rand(1, 3, 3, 32, 32))
         with pytest.raises(ValueError):
             MotionPredictor("vgg16")
+
+
+class TestHistory:
+    def test_shapes_and_errors(self):
+        m = MotionPredictor("resnet18", recall=5, preview=2, history=True).eval()
+        clip, hist = torch.rand(3, 5, 3, 48, 64), torch.randn(3, 4, 4, 2)
+        with torch.no_grad():
+            assert m(clip, hist).shape == (3, 2, 4, 2)
+        with pytest.raises(ValueError, match="history must be"):
+            m(clip)
+        with pytest.raises(ValueError, match="history must be"):
+            m(clip, hist[:, 1:])
+        with pytest.raises(ValueError, match="takes no motion history"):
+            MotionPredictor("resnet18", recall=5)(clip, hist)
+        with pytest.raises(ValueError, match="needs the recall motions"):
+            predict(m, clip)
+
+    def test_known_answer_and_resolution_independence(self):
+        m = last_motion_predictor(recall=4)
+        hist = torch.randn(2, 3, 4, 2) * 10  # pixels at 240x320
+        for size in ((48, 64), (120, 160), (240, 320)):
+            with torch.no_grad():
+                out = predict(m, torch.rand(2, 4, 3, *size), hist, size)
+            torch.testing.assert_close(out[:, 0], hist[:, -1], atol=1e-4, rtol=1e-4)
+
+    def test_history_changes_the_prediction(self):
+        m = MotionPredictor("resnet18", recall=4, history=True, fc_init_std=0.1).eval()
+        clip = torch.rand(1, 4, 3, 48, 64)
+        with torch.no_grad():
+            a, b = m(clip, torch.zeros(1, 3, 4, 2)), m(clip, torch.full((1, 3, 4, 2), 5.0))
+        assert (a - b).abs().max() > 1e-3
+
+    def test_checkpoint_round_trip(self, tmp_path):
+        m = MotionPredictor("resnet18", recall=4, history=True)
+        save_predictor(tmp_path / "h.pt", m, {"dn": 2, "input_size": [48, 64]})
+        m2, meta = load_predictor(tmp_path / "h.pt")
+        assert meta["history"] is True and m2.history
+        x, h = torch.rand(1, 4, 3, 48, 64), torch.randn(1, 3, 4, 2)
+        with torch.no_grad():
+            assert torch.allclose(m.eval()(x, h), m2(x, h))
 
 
 class TestTaylor:
@@ -73,6 +115,7 @@ class TestTaylor:
     def test_needed_pairs(self):
         assert needed_pairs(14, 1) == (10, 14)  # pairs 10..12 for Taylor, pair 13 = last recall -> preview
         assert needed_pairs(4, 2) == (0, 5)
+        assert needed_pairs(14, 1, history=True) == (0, 14)  # a history predictor sees all recall pairs
 
 
 class TestLoss:

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from endomotion.errors import ConfigError, MotionTableError, UsageError
-from endomotion.io.motion_table import MotionTable, read_motion_table
+from endomotion.io.motion_table import MotionTable
 from endomotion.prediction.checkpoint import load_predictor
 from endomotion.prediction.config import PredictorTrainConfig
 from endomotion.prediction.data import SequenceDataModule
@@ -30,8 +30,9 @@ class TestTrain:
         keys = set().union(*rows)
         assert {"val/mpd", "val/taylor_o1", "val/taylor_o2"} <= keys
 
-    def test_overfit_one_batch(self, pred_db):
-        c = PredictorTrainConfig(**{**TINY, "augment": False, "lam": 0.0})
+    @pytest.mark.parametrize("history", [False, True])
+    def test_overfit_one_batch(self, pred_db, history):
+        c = PredictorTrainConfig(**{**TINY, "augment": False, "lam": 0.0, "history": history})
         dm = SequenceDataModule(pred_db, pred_db / "truth.parquet", c)
         ds = dm.train_dataloader().dataset
         moving = np.flatnonzero(ds.anchors)[:8]  # sequences whose target really moves
@@ -70,6 +71,14 @@ class TestTrain:
                               cfg(tmp_path, targets="table", preview=2, limit_train_batches=2))
         model, meta = load_predictor(run / "predictor.pt")
         assert meta["preview"] == 2 and model.net.fc.out_features == 16
+
+    def test_history_with_online_targets(self, pred_db, tmp_path):
+        from endomotion.estimation.features import FeatureEstimator
+        run = train_predictor(pred_db, pred_db / "truth.parquet",
+                              cfg(tmp_path, targets="online", history=True, limit_train_batches=2, limit_val_batches=1),
+                              estimator=FeatureEstimator("orb"))
+        model, meta = load_predictor(run / "predictor.pt")
+        assert model.history and meta["history"] is True
 
 
 class TestOnlineTargets:

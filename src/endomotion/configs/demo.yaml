@@ -1,14 +1,17 @@
-# Small enough for 2 CPU cores (the embedded demo): ResNet-18 at 96x128, targets from the offline motion
-# table (conjugated exactly through the geometric augmentation: no estimator pass per step), anchors only.
-# A few CPU minutes show the pipeline end to end; they are far too few to learn the policy (see
-# docs/prediction.md for what longer training gives).
+# Small enough for 2 CPU cores (the embedded demo): ResNet-18 at 96x128 that also sees the recall motions
+# (history: ours, not the paper's; docs/prediction.md), targets from the offline motion table (conjugated
+# exactly through the geometric augmentation: no estimator pass per step), all sequences with anchors
+# drawn 5x as often. A few CPU minutes; see docs/prediction.md for longer runs.
 backbone: resnet18
 input_size: [96, 128]
+history: true
 recall: 14
 preview: 1
 dn: 5
 dc: 5
-sampler: anchors
+sampler: weighted
+anchor_weight: 5.0
+samples_per_epoch: 160
 targets: table
 lam: 0.1
 epochs: 12

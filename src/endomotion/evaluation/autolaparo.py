@@ -23,12 +23,13 @@ from .. import WORK_SIZE
 from ..data.datasets import AUTOLAPARO_LABELS
 from ..data.sequences import SequenceSpec, resize_frames
 from ..errors import EndomotionError, StoreError
-from ..geometry import center_displacement, rescale_duv
+from ..geometry import center_displacement
 from ..io.atomic import atomic_path
 from ..io.motion_table import MotionTable, read_motion_table
 from ..io.store import FrameStore
 from ..prediction.checkpoint import load_predictor
 from ..prediction.data import PairMotions
+from ..prediction.model import predict
 from ..prediction.taylor import taylor
 from .stats import motion_components, sigma_of
 
@@ -94,21 +95,21 @@ def evaluate_autolaparo(db_root: str | Path, checkpoints: list[str | Path], *, m
         frames = start + spec.offsets()
         duv, valid = motions(v, frames)
         rows["video"].append(v); rows["label"].append(int(l)); rows["frame"].append(int(frames[spec.recall - 1]))
-        hist.append(duv[spec.recall - 4 : spec.recall - 1])
+        hist.append(duv[: spec.recall - 1])
         est.append(duv[spec.recall - 1])
-    hist_t = torch.from_numpy(np.nan_to_num(np.stack(hist)))
+    hist_t = torch.from_numpy(np.nan_to_num(np.stack(hist)))  # (clips, N - 1, 4, 2)
     preds = {"estimator": torch.from_numpy(np.nan_to_num(np.stack(est))),
-             "taylor_o1": taylor(hist_t, 1)[:, 0]}
+             "taylor_o1": taylor(hist_t[:, -3:], 1)[:, 0]}
     for j, (model, meta) in enumerate(models):
         name = (names or [])[j] if j < len(names or []) else meta["backbone"]
         size = tuple(meta.get("input_size", WORK_SIZE))
         out = []
         with torch.inference_mode():
-            for v, f in zip(rows["video"], rows["frame"]):
+            for c, (v, f) in enumerate(zip(rows["video"], rows["frame"])):
                 s = f - (spec.recall - 1) * spec.dn
                 fr = resize_frames(db.read(v, s + np.arange(spec.recall) * spec.dn), size)
                 x = torch.from_numpy(fr).permute(0, 3, 1, 2)[None].float().div_(255).to(device)
-                out.append(rescale_duv(model(x)[0, 0].float().cpu()[None], size, WORK_SIZE)[0])
+                out.append(predict(model, x, hist_t[c : c + 1], size)[0, 0].float().cpu())
         preds[name] = torch.stack(out)
     true = np.array(rows["label"])
     res = {"clips": {**rows}, "summary": {}, "sigma": sigma, "labels": list(LABELS), "at_seconds": at_seconds}

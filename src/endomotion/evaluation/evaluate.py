@@ -22,11 +22,12 @@ from torch.utils.data import DataLoader
 from .. import WORK_SIZE, __version__
 from ..data.sequences import SequenceDataset, SequenceIndex, SequenceSpec, anchor_mask, sigma_from_table
 from ..errors import EndomotionError, StoreError, UsageError
-from ..geometry import compose_sequence, mean_pairwise_distance, rescale_duv
+from ..geometry import compose_sequence, mean_pairwise_distance
 from ..io.atomic import atomic_path, atomic_write_json, atomic_write_text
 from ..io.motion_table import MotionTable, read_motion_table
 from ..io.store import FrameStore
 from ..prediction.checkpoint import load_predictor
+from ..prediction.model import predict
 from ..prediction.data import PairMotions
 from ..prediction.taylor import taylor
 
@@ -95,10 +96,12 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
         sigma = sigma_from_table(table, train)
     anchors = anchor_mask(index, table, sigma)
     motions = PairMotions(target_table, dn)
-    k0 = max(0, spec.recall - 4)
+    uses_history = any(m.history for m, _ in models)
+    k0 = 0 if uses_history else max(0, spec.recall - 4)  # pairs whose validity a sequence needs
     duv_pairs, valid_pairs = _pairs(motions, index.video, np.stack([index.frame_indices(i) for i in range(len(index))]),
                                     spec.length - 1)
-    hist = torch.from_numpy(np.nan_to_num(duv_pairs[:, k0 : spec.recall - 1]))
+    recall_duv = torch.from_numpy(np.nan_to_num(duv_pairs[:, : spec.recall - 1]))  # what history models see
+    hist = recall_duv[:, max(0, spec.recall - 4):]
     target = torch.from_numpy(np.nan_to_num(duv_pairs[:, spec.recall - 1 :]))
     ok = valid_pairs[:, k0:].all(axis=1)
     if mprev > 1:
@@ -114,9 +117,12 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
         ds = SequenceDataset(db_root, index, anchors, input_size=size)
         preds = []
         with torch.inference_mode():
+            done = 0
             for batch in DataLoader(ds, batch_size=cfg.batch_size, num_workers=cfg.num_workers):
                 x = batch["recall"].to(cfg.device).float().div_(255.0)
-                preds.append(rescale_duv(model(x).float(), size, WORK_SIZE).cpu())
+                h = recall_duv[done : done + len(x)]
+                done += len(x)
+                preds.append(predict(model, x, h, size).float().cpu())
         pred = torch.cat(preds)
         predictions[name] = pred
         cols[name] = mean_pairwise_distance(pred, target).mean(1).numpy()

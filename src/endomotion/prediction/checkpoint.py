@@ -22,7 +22,7 @@ FORMAT = "endomotion-predictor"
 def save_predictor(path: str | os.PathLike, model: MotionPredictor, meta: dict) -> Path:
     """Write ``{"format", "version", "state_dict", "meta"}`` atomically."""
     meta = {**meta, "backbone": model.backbone_name, "recall": model.recall, "preview": model.preview,
-            "convention": CONVENTION, "resolution": "240x320", "library_version": __version__}
+            "history": model.history, "convention": CONVENTION, "resolution": "240x320", "library_version": __version__}
     with atomic_path(path) as tmp:
         torch.save({"format": FORMAT, "version": 1, "state_dict": model.state_dict(), "meta": meta}, tmp)
     return Path(path)
@@ -49,6 +49,7 @@ def load_predictor(path: str | os.PathLike, device: str | torch.device = "cpu") 
         cfg = ck["hyper_parameters"]["config"]
         sd = {k[len("model."):]: v for k, v in ck["state_dict"].items() if k.startswith("model.")}
         meta = {"backbone": cfg["backbone"], "recall": cfg["recall"], "preview": cfg["preview"], "dn": cfg["dn"],
+                "history": bool(cfg.get("history", False)),
                 "input_size": cfg["input_size"], "sigma": ck["hyper_parameters"].get("sigma"),
                 "convention": CONVENTION, "resolution": "240x320"}
     else:
@@ -59,7 +60,8 @@ def load_predictor(path: str | os.PathLike, device: str | torch.device = "cpu") 
         raise EndomotionError(f"{p}: convention {meta['convention']!r} is not {CONVENTION!r}")
     if meta.get("backbone") not in BACKBONES:
         raise EndomotionError(f"{p}: unknown backbone {meta.get('backbone')!r}")
-    model = MotionPredictor(meta["backbone"], int(meta["recall"]), int(meta["preview"]))
+    model = MotionPredictor(meta["backbone"], int(meta["recall"]), int(meta["preview"]),
+                           history=bool(meta.get("history", False)))
     try:
         model.load_state_dict(sd)
     except RuntimeError as e:

@@ -53,7 +53,7 @@ class _WithMotions(SequenceDataset):
     def __init__(self, db_root, index, anchors, motions: PairMotions | None, cfg: PredictorTrainConfig):
         from .module import needed_pairs
 
-        k0, k1 = needed_pairs(cfg.recall, cfg.preview)
+        k0, k1 = needed_pairs(cfg.recall, cfg.preview, cfg.history)
         super().__init__(db_root, index, anchors, input_size=tuple(cfg.input_size),
                          pair_range=(k0, k1) if cfg.targets == "online" else None)
         self.motions = motions

@@ -1,4 +1,5 @@
-"""The motion predictor: a torchvision ResNet on N stacked recall frames that predicts the next M motions."""
+"""The motion predictor: a torchvision ResNet on N stacked recall frames that predicts the next M motions,
+optionally conditioned on the recall frames' own motions (``history=True``, beyond the paper)."""
 
 from __future__ import annotations
 
@@ -6,51 +7,99 @@ import torch
 import torchvision
 from torch import Tensor, nn
 
-__all__ = ["MotionPredictor", "BACKBONES", "motion_predictor"]
+from .. import WORK_SIZE
+from ..geometry import rescale_duv
+
+__all__ = ["MotionPredictor", "BACKBONES", "motion_predictor", "predict"]
 
 BACKBONES = ("resnet18", "resnet34", "resnet50")
 _MEAN = (0.485, 0.456, 0.406)
 _STD = (0.229, 0.224, 0.225)
+HISTORY_UNITS = 16.0  # the history branch reads and writes motions in units of (input width / 16) pixels
+_HIDDEN = 256
 
 
 class MotionPredictor(nn.Module):
     """ResNet with ``3 * recall`` input channels (time-major: frame 0 RGB, frame 1 RGB, ...) and ``8 * preview``
     outputs.
 
-    ``forward(clip)`` takes the recall frames ``(B, N, 3, H, W)`` (float RGB in [0, 1], any ``H, W`` the network
-    was trained at) and returns ``(B, M, 4, 2)``: motion ``k`` is from the last recall frame to preview frame
-    ``k`` (cumulative, in the convention of ``docs/conventions.md``), in pixels of the input size.
+    ``forward(clip, history=None)`` takes the recall frames ``(B, N, 3, H, W)`` (float RGB in [0, 1], any
+    ``H, W`` the network was trained at) and returns ``(B, M, 4, 2)``: motion ``k`` is from the last recall
+    frame to preview frame ``k`` (cumulative, in the convention of ``docs/conventions.md``), in pixels of the
+    input size.
+
+    With ``history=True`` (ours, not the paper's) the network also takes the ``N - 1`` motions between
+    consecutive recall frames, ``history`` ``(B, N - 1, 4, 2)`` in pixels of the input size (what the
+    estimator measured; the same motions the Taylor baselines extrapolate). They pass through a small MLP
+    whose features are concatenated with the pooled image features before a two-layer head; inputs and
+    outputs of that path are scaled by ``W / 16`` so one model works at any input size.
 
     Args:
         backbone: ``resnet18`` | ``resnet34`` | ``resnet50`` (``weights=None``: no downloads; the paper started
             from ImageNet weights, which cannot be fetched here).
-        recall: N. preview: M.
+        recall: N. preview: M. history: condition on the recall motions.
     """
 
-    def __init__(self, backbone: str = "resnet34", recall: int = 14, preview: int = 1, *, fc_init_std: float = 1e-3):
+    def __init__(self, backbone: str = "resnet34", recall: int = 14, preview: int = 1, *, history: bool = False,
+                 fc_init_std: float = 1e-3):
         super().__init__()
         if backbone not in BACKBONES:
             raise ValueError(f"backbone must be one of {', '.join(BACKBONES)}, got {backbone!r}")
         self.backbone_name, self.recall, self.preview = backbone, int(recall), int(preview)
+        self.history = bool(history)
         net = getattr(torchvision.models, backbone)(weights=None)
         net.conv1 = nn.Conv2d(3 * self.recall, 64, kernel_size=7, stride=2, padding=3, bias=False)
         nn.init.kaiming_normal_(net.conv1.weight, mode="fan_out", nonlinearity="relu")
-        net.fc = nn.Linear(net.fc.in_features, 8 * self.preview)
-        nn.init.normal_(net.fc.weight, std=fc_init_std)
-        nn.init.zeros_(net.fc.bias)
+        features = net.fc.in_features
+        if self.history:
+            net.fc = nn.Identity()
+            self.history_net = nn.Sequential(nn.Linear(8 * (self.recall - 1), _HIDDEN), nn.ReLU(inplace=True),
+                                             nn.Linear(_HIDDEN, _HIDDEN), nn.ReLU(inplace=True))
+            self.head = nn.Sequential(nn.Linear(features + _HIDDEN, _HIDDEN), nn.ReLU(inplace=True),
+                                      nn.Linear(_HIDDEN, 8 * self.preview))
+            last = self.head[-1]
+        else:
+            net.fc = nn.Linear(features, 8 * self.preview)
+            last = net.fc
+        nn.init.normal_(last.weight, std=fc_init_std)
+        nn.init.zeros_(last.bias)
         self.net = net
         self.register_buffer("mean", torch.tensor(_MEAN * self.recall).view(1, -1, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(_STD * self.recall).view(1, -1, 1, 1), persistent=False)
 
-    def forward(self, clip: Tensor) -> Tensor:
+    def forward(self, clip: Tensor, history: Tensor | None = None) -> Tensor:
         if clip.ndim != 5 or clip.shape[1] != self.recall or clip.shape[2] != 3:
             raise ValueError(f"clip must be (B, {self.recall}, 3, H, W), got {tuple(clip.shape)}")
         b = clip.shape[0]
-        x = clip.flatten(1, 2)
-        x = (x - self.mean) / self.std
-        return self.net(x).view(b, self.preview, 4, 2)
+        x = (clip.flatten(1, 2) - self.mean) / self.std
+        if not self.history:
+            if history is not None:
+                raise ValueError("this predictor takes no motion history (it was built with history=False)")
+            return self.net(x).view(b, self.preview, 4, 2)
+        if history is None or history.shape != (b, self.recall - 1, 4, 2):
+            got = None if history is None else tuple(history.shape)
+            raise ValueError(f"history must be (B, {self.recall - 1}, 4, 2) recall motions, got {got}")
+        unit = clip.shape[-1] / HISTORY_UNITS
+        h = self.history_net(history.to(x.dtype).flatten(1) / unit)
+        out = self.head(torch.cat([self.net(x), h], dim=1))
+        return (out * unit).view(b, self.preview, 4, 2)
 
 
-def motion_predictor(backbone: str = "resnet34", recall: int = 14, preview: int = 1) -> MotionPredictor:
+def predict(model: MotionPredictor, recall: Tensor, history: Tensor | None = None,
+            input_size: tuple[int, int] | None = None) -> Tensor:
+    """Run ``model`` with motions at 240x320: ``history`` ``(B, N - 1, 4, 2)`` in pixels at 240x320 (ignored by
+    a model without history), ``recall`` ``(B, N, 3, h, w)`` at the model's input size; returns ``(B, M, 4, 2)``
+    in pixels at 240x320."""
+    size = tuple(input_size or recall.shape[-2:])
+    hist = None
+    if model.history:
+        if history is None:
+            raise ValueError("this predictor needs the recall motions (history)")
+        hist = rescale_duv(history.to(recall.device, recall.dtype), WORK_SIZE, size)
+    return rescale_duv(model(recall, hist), size, WORK_SIZE)
+
+
+def motion_predictor(backbone: str = "resnet34", recall: int = 14, preview: int = 1, *,
+                     history: bool = False) -> MotionPredictor:
     """Builder, as torchvision's ``resnet34()``."""
-    return MotionPredictor(backbone, recall, preview)
+    return MotionPredictor(backbone, recall, preview, history=history)

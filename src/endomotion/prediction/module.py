@@ -10,19 +10,20 @@ from torch import Tensor
 
 from .. import WORK_SIZE
 from ..data.augment import SequenceGeometric, build_photometric, conjugate_duv
-from ..geometry import compose_sequence, corner_norm, mean_pairwise_distance, rescale_duv, rescale_homography
+from ..geometry import compose_sequence, corner_norm, mean_pairwise_distance, rescale_homography
 from .config import PredictorTrainConfig
 from .loss import prediction_loss
-from .model import MotionPredictor
+from .model import MotionPredictor, predict
 from .taylor import taylor
 
 __all__ = ["PredictionModule", "needed_pairs"]
 
 
-def needed_pairs(recall: int, preview: int) -> tuple[int, int]:
+def needed_pairs(recall: int, preview: int, history: bool = False) -> tuple[int, int]:
     """First and one-past-last index of the consecutive pairs a step needs: three recall pairs for Taylor
-    O(2) and the ``preview`` target pairs (pair ``k`` is frame ``k`` -> ``k+1`` of the sequence)."""
-    return max(0, recall - 4), recall + preview - 1
+    O(2) (all ``recall - 1`` for a predictor with ``history``) and the ``preview`` target pairs (pair ``k`` is
+    frame ``k`` -> ``k+1`` of the sequence)."""
+    return 0 if history else max(0, recall - 4), recall + preview - 1
 
 
 class PredictionModule(L.LightningModule):
@@ -34,7 +35,7 @@ class PredictionModule(L.LightningModule):
     def __init__(self, cfg: PredictorTrainConfig, estimator=None, sigma: float | None = None):
         super().__init__()
         self.cfg = cfg
-        self.model = MotionPredictor(cfg.backbone, cfg.recall, cfg.preview)
+        self.model = MotionPredictor(cfg.backbone, cfg.recall, cfg.preview, history=cfg.history)
         if cfg.targets == "online" and estimator is None:
             raise ValueError("targets='online' needs an estimator")
         self._estimator = [estimator]  # a list: not a submodule, so it stays out of the checkpoint
@@ -67,7 +68,7 @@ class PredictionModule(L.LightningModule):
         ``batch["pairs"]``; ``table``/``truth``: the looked-up motions, conjugated exactly by ``A``.
         """
         cfg = self.cfg
-        k0, k1 = needed_pairs(cfg.recall, cfg.preview)
+        k0, k1 = needed_pairs(cfg.recall, cfg.preview, cfg.history)
         if cfg.targets == "online":
             frames = batch["pairs"].float().div_(255.0)
             frames = self.geometric.apply(frames, A)
@@ -83,10 +84,11 @@ class PredictionModule(L.LightningModule):
         split = cfg.recall - 1 - k0
         return duv[:, :split], duv[:, split:], valid
 
-    def forward(self, recall: Tensor) -> Tensor:
+    def forward(self, recall: Tensor, history: Tensor | None = None) -> Tensor:
         """Predicted cumulative motions ``(B, M, 4, 2)`` in pixels at 240x320 from the recall frames
-        ``(B, N, 3, h, w)`` at the predictor's input size (float in [0, 1])."""
-        return rescale_duv(self.model(recall), tuple(self.cfg.input_size), WORK_SIZE)
+        ``(B, N, 3, h, w)`` at the predictor's input size (float in [0, 1]) and, for a predictor with history,
+        the recall motions ``(B, N - 1, 4, 2)`` in pixels at 240x320."""
+        return predict(self.model, recall, history, tuple(self.cfg.input_size))
 
     def _step(self, batch: dict, stage: str) -> Tensor:
         cfg = self.cfg
@@ -105,7 +107,7 @@ class PredictionModule(L.LightningModule):
         if train:
             recall = self.geometric.apply(recall, rescale_homography(A, WORK_SIZE, tuple(cfg.input_size)))
             recall = self.photometric(recall)
-        pred = self(recall)
+        pred = self(recall, hist if cfg.history else None)
         if valid.any():
             terms = prediction_loss(pred, target, lam=cfg.lam, sign=cfg.lam_sign, mask=valid)
         else:
