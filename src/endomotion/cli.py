@@ -192,7 +192,8 @@ def cmd_evaluate(args) -> int:
     motion = args.motion or _default_motion(args.db)
     device = args.device or ("cuda" if _cuda() else "cpu")
     ev = evaluate(args.db, args.checkpoint, motion=motion,
-                  config=EvaluateConfig(split=args.split, target=args.target, device=device, checkpoint_names=args.names or []))
+                  config=EvaluateConfig(split=args.split, target=args.target, inputs=args.inputs, device=device,
+                                        checkpoint_names=args.names or []))
     paths = write_outputs(args.out, ev)
     print(format_results(ev["results"]))
     if (args.db / "labels.parquet").is_file():
@@ -387,6 +388,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--split", default="test", choices=["train", "val", "test"])
     s.add_argument("--target", default="estimator", choices=["estimator", "truth"],
                    help="compare with the estimator's motion table or the synthetic ground truth")
+    s.add_argument("--inputs", default="target", choices=["target", "estimator"],
+                   help="with --target truth: the recall motions Taylor and history predictors extrapolate come "
+                        "from the truth (target) or, as deployed, from the estimator's table (--motion)")
     s.add_argument("--device")
     s.add_argument("--out", type=Path, default=Path("runs/evaluate"))
     s.add_argument("--no-report", action="store_true", help="skip the HTML report")

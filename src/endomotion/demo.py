@@ -149,10 +149,18 @@ def _evaluate(out: Path, run: Path, motion: Path, synthetic: bool) -> tuple[dict
 
     ev_dir = out / "evaluation"
     target = "truth" if synthetic and (out / "db" / "truth.parquet").is_file() else "estimator"
+    # every method sees what a deployed system measures (the estimator's recall motions); with a synthetic
+    # DB they are scored against the true next motion, and also against the estimator (the paper's protocol)
     _say(f"[6/7] evaluating on the test videos against the {target} -> {ev_dir}")
     ev = evaluate(out / "db", [run / "predictor.pt"], motion=motion,
-                  config=EvaluateConfig(split="test", target=target, checkpoint_names=["predictor"]))
+                  config=EvaluateConfig(split="test", target=target, inputs="estimator", checkpoint_names=["predictor"]))
     write_outputs(ev_dir, ev)
+    if target == "truth":
+        paper = evaluate(out / "db", [run / "predictor.pt"], motion=motion,
+                         config=EvaluateConfig(split="test", target="estimator", checkpoint_names=["predictor"]))
+        write_outputs(ev_dir / "vs_estimator", paper)
+        print(format_results(paper["results"]))
+        print()
     write_figures(ev_dir, ev, out / "db")
     logs = sorted((run / "logs").glob("version_*/metrics.csv"))
     if logs:

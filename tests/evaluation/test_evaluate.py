@@ -54,6 +54,22 @@ class TestEvaluate:
         torch.testing.assert_close(ev["predictions"]["o0"][:, 0], torch.from_numpy(np.nan_to_num(last)),
                                    atol=1e-3, rtol=1e-4)
 
+    def test_inputs_from_the_estimator(self, pred_db, ckpt):
+        """target=truth, inputs=estimator: the extrapolated motions come from the --motion table, the target stays."""
+        import torch
+
+        from endomotion.io.motion_table import MotionTable, read_motion_table
+
+        t = read_motion_table(pred_db / "truth.parquet")
+        half = MotionTable(t.video, t.frame, t.step, t.duv * 0.5, t.valid)
+        run = lambda inputs: evaluate(pred_db, [ckpt], motion=half, config=EvaluateConfig(  # noqa: E731
+            split="train", target="truth", inputs=inputs, num_workers=0))
+        a, b = run("target"), run("estimator")
+        torch.testing.assert_close(b["target"], a["target"])
+        torch.testing.assert_close(b["predictions"]["taylor_o1"], 0.5 * a["predictions"]["taylor_o1"])
+        assert a["results"]["inputs"] == "target" and b["results"]["inputs"] == "estimator"
+        assert "recall motions from the estimator" in format_results(b["results"])
+
     def test_taylor_is_exact_on_constant_velocity(self):
         per = {"valid": np.ones(20, bool), "anchor": np.r_[np.ones(10, bool), np.zeros(10, bool)],
                "taylor_o1": np.linspace(1, 2, 20), "taylor_o2": np.linspace(2, 3, 20), "m": np.linspace(0.5, 1, 20)}

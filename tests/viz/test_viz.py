@@ -226,6 +226,16 @@ def test_report_self_contained(run_dir):
     assert "| resnet18 |" in md and "figures/training_curves.png" in md and "backbone: resnet18" in md
 
 
+def test_report_shows_further_evaluations(run_dir):
+    other = {**_results(), "target": "estimator"}
+    (run_dir / "vs_estimator").mkdir()
+    (run_dir / "vs_estimator" / "results.json").write_text(json.dumps(other))
+    html_path, md_path = write_report(run_dir)
+    page = html_path.read_text()
+    assert 'id="results-table"' in page and 'id="results-table-vs_estimator"' in page
+    assert "against the estimator" in page and "### vs_estimator" in md_path.read_text()
+
+
 def test_report_without_results_fails(tmp_path):
     with pytest.raises(EndomotionError, match="no results.json"):
         write_report(tmp_path)

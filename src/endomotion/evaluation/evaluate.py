@@ -38,6 +38,7 @@ __all__ = ["EvaluateConfig", "evaluate", "summarize"]
 class EvaluateConfig:
     split: str = "test"
     target: str = "estimator"       # estimator (the offline motion table) | truth (synthetic DBs)
+    inputs: str = "target"          # recall motions for Taylor and history predictors: target | estimator
     batch_size: int = 32
     num_workers: int = 2
     device: str = "cpu"
@@ -87,19 +88,25 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
         target_table = table
     else:
         raise UsageError(f"target must be estimator or truth, got {cfg.target!r}")
-    missing = sorted(set(videos) - set(target_table.videos()))
-    if missing:
-        raise EndomotionError(f"the {cfg.target} motion table has no pairs of {', '.join(missing[:3])}: it does not match the DB")
+    if cfg.inputs not in ("target", "estimator"):
+        raise UsageError(f"inputs must be target or estimator, got {cfg.inputs!r}")
+    for name, t in ((cfg.target, target_table), ("estimator", table)):
+        missing = sorted(set(videos) - set(t.videos()))
+        if missing:
+            raise EndomotionError(f"the {name} motion table has no pairs of {', '.join(missing[:3])}: it does not match the DB")
     sigma = next((float(m["sigma"]) for _, m in models if m.get("sigma")), None)
     if sigma is None:
         train = [e.id for e in db.videos("train")] or videos
         sigma = sigma_from_table(table, train)
     anchors = anchor_mask(index, table, sigma)
-    motions = PairMotions(target_table, dn)
     uses_history = any(m.history for m, _ in models)
     k0 = 0 if uses_history else max(0, spec.recall - 4)  # pairs whose validity a sequence needs
-    duv_pairs, valid_pairs = _pairs(motions, index.video, np.stack([index.frame_indices(i) for i in range(len(index))]),
-                                    spec.length - 1)
+    frames = np.stack([index.frame_indices(i) for i in range(len(index))])
+    duv_pairs, valid_pairs = _pairs(PairMotions(target_table, dn), index.video, frames, spec.length - 1)
+    if cfg.inputs == "estimator" and target_table is not table:
+        in_pairs, in_valid = _pairs(PairMotions(table, dn), index.video, frames, spec.length - 1)
+        duv_pairs = np.concatenate([in_pairs[:, : spec.recall - 1], duv_pairs[:, spec.recall - 1 :]], axis=1)
+        valid_pairs = np.concatenate([in_valid[:, : spec.recall - 1], valid_pairs[:, spec.recall - 1 :]], axis=1)
     recall_duv = torch.from_numpy(np.nan_to_num(duv_pairs[:, : spec.recall - 1]))  # what history models see
     hist = recall_duv[:, max(0, spec.recall - 4):]
     target = torch.from_numpy(np.nan_to_num(duv_pairs[:, spec.recall - 1 :]))
@@ -129,7 +136,8 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
     per = {"video": index.video.astype(str), "frame": spec.last_recall(index.start).astype(np.int64),
            "anchor": anchors, "valid": ok, **cols}
     return {"per_sequence": per, "predictions": predictions, "target": target, "index": index,
-            "results": summarize(per, list(cols), target=cfg.target, sigma=sigma, split=cfg.split, db=str(db_root))}
+            "results": {**summarize(per, list(cols), target=cfg.target, sigma=sigma, split=cfg.split, db=str(db_root)),
+                        "inputs": cfg.inputs if cfg.target == "truth" else "estimator"}}
 
 
 def summarize(per: dict, methods: list[str], *, target: str, sigma: float, split: str, db: str) -> dict:
@@ -160,8 +168,10 @@ def summarize(per: dict, methods: list[str], *, target: str, sigma: float, split
 
 def format_results(results: dict) -> str:
     """Markdown table in the shape of the paper's Table 2."""
+    inputs = results.get("inputs", "target")
+    seen = "" if results["target"] == "estimator" else f", recall motions from the {inputs}"
     lines = [f"MPD in px at 240x320 against the {results['target']} on split {results['split']!r} "
-             f"(sigma {results['sigma']:.2f} px)", "",
+             f"(sigma {results['sigma']:.2f} px{seen})", "",
              "| method | anchor MPD (mean ± std) | vs O(1) | all MPD (mean ± std) | vs O(1) |", "|---|---|---|---|---|"]
     sub = results["subsets"]
     for m in sub["all"]["methods"]:

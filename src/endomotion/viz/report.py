@@ -134,6 +134,14 @@ def _read_results(run_dir: Path) -> dict:
     return results
 
 
+def _caption(results: dict) -> str:
+    seen = ""
+    if results.get("target") == "truth" and results.get("inputs"):
+        seen = f"; recall motions from the {results['inputs']}"
+    return (f"MPD in px at 240x320 against the {results.get('target', '?')} on split "
+            f"{results.get('split', '?')!r} (σ {_fmt(results.get('sigma'))} px{seen})")
+
+
 def write_report(run_dir: Path, *, title: str = "endomotion report") -> tuple[Path, Path]:
     """Write ``run_dir/report.html`` (self-contained) and ``run_dir/report.md``.
 
@@ -159,9 +167,8 @@ def write_report(run_dir: Path, *, title: str = "endomotion report") -> tuple[Pa
     created = _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z")
     header, cells, flags = _rows(results)
     wil = _wilcoxon(results)
-    sigma = results.get("sigma")
-    caption = (f"MPD in px at 240x320 against the {results.get('target', '?')} on split "
-               f"{results.get('split', '?')!r} (σ {_fmt(sigma)} px)")
+    caption = _caption(results)
+    more = [(d.name, _read_results(d)) for d in sorted(run_dir.iterdir()) if (d / "results.json").is_file()]
     ids = [("database", f"{db_name} ({db})" if db_name != db else db), ("library commit", commit),
            ("library version", str(results.get("library_version", "unknown"))), ("run directory", str(run_dir))]
 
@@ -180,6 +187,13 @@ def write_report(run_dir: Path, *, title: str = "endomotion report") -> tuple[Pa
         h += ["<p>Paired Wilcoxon signed-rank tests:</p>", '<table id="wilcoxon-table">',
               "<thead><tr><th>subset</th><th>pair</th><th>statistic</th><th>p</th></tr></thead>", "<tbody>"]
         h += ["<tr>" + "".join(f"<td>{e(c)}</td>" for c in r) + "</tr>" for r in wil]
+        h += ["</tbody>", "</table>"]
+    for name, res in more:  # further evaluations of the same run (e.g. against the estimator)
+        hd, cl, fl_ = _rows(res)
+        h += [f"<h3>{e(name)}</h3>", f"<p>{e(_caption(res))}</p>", f'<table id="results-table-{e(name)}">',
+              "<thead><tr>" + "".join(f"<th>{e(c)}</th>" for c in hd) + "</tr></thead>", "<tbody>"]
+        h += ["<tr>" + "".join(f'<td class="best">{e(c)}</td>' if b else f"<td>{e(c)}</td>"
+                               for c, b in zip(row, fl)) + "</tr>" for row, fl in zip(cl, fl_)]
         h += ["</tbody>", "</table>"]
     h.append("<h2>Figures</h2>")
     if not figures:
@@ -201,6 +215,10 @@ def write_report(run_dir: Path, *, title: str = "endomotion report") -> tuple[Pa
     if wil:
         md += ["", "Paired Wilcoxon signed-rank tests:", "", "| subset | pair | statistic | p |", "|---|---|---|---|"]
         md += [f"| {' | '.join(r)} |" for r in wil]
+    for name, res in more:
+        hd, cl, fl_ = _rows(res)
+        md += ["", f"### {name}", "", _caption(res), "", "| " + " | ".join(hd) + " |", "|" + "---|" * len(hd)]
+        md += ["| " + " | ".join(f"**{c}**" if b else c for c, b in zip(row, fl)) + " |" for row, fl in zip(cl, fl_)]
     md += ["", "## Figures", ""]
     md += [f"![{p.relative_to(run_dir).as_posix()}]({p.relative_to(run_dir).as_posix()})" for p in figures] or \
           ["No figures (PNG files) in the run directory."]
