@@ -14,6 +14,9 @@ def test_quick_demo(tmp_path):
     assert summary["videos"] == 4 and set(summary["timings_s"]) >= {"synth", "prepare", "estimate", "train", "evaluate"}
     res = json.loads((tmp_path / "evaluation" / "results.json").read_text())
     assert {"taylor_o1", "taylor_o2", "predictor"} <= set(res["subsets"]["all"]["methods"])
+    assert res["target"] == "truth" and res["inputs"] == "estimator"  # scored vs truth, inputs as deployed
+    paper = json.loads((tmp_path / "evaluation" / "vs_estimator" / "results.json").read_text())
+    assert paper["target"] == "estimator"  # and the paper's protocol beside it
     assert (tmp_path / "evaluation" / "report.html").is_file()
     # resumable: a rerun reuses every finished stage
     assert main(["demo", "--quick", "--out", str(tmp_path)]) == 0
