@@ -27,8 +27,8 @@ from ..io.atomic import atomic_path, atomic_write_json, atomic_write_text
 from ..io.motion_table import MotionTable, read_motion_table
 from ..io.store import FrameStore
 from ..prediction.checkpoint import load_predictor
-from ..prediction.model import predict
 from ..prediction.data import PairMotions
+from ..prediction.model import predict
 from ..prediction.taylor import taylor
 
 __all__ = ["EvaluateConfig", "evaluate", "summarize"]
