@@ -32,6 +32,7 @@ from _common import md_table  # noqa: E402
 
 from endomotion.fov.detect import FovConfig, detect_circle  # noqa: E402
 from endomotion.fov.synthetic import random_circle, render_fov_frame  # noqa: E402
+from endomotion.utils.machine import cpu_name  # noqa: E402
 
 # name -> (circle kind or None for no circle, render options)
 CASES: dict[str, tuple[str | None, dict]] = {
@@ -47,10 +48,7 @@ CASES: dict[str, tuple[str | None, dict]] = {
 
 
 def header() -> str:
-    try:
-        cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name"))
-    except (OSError, StopIteration):
-        cpu = platform.processor() or platform.machine()
+    cpu = cpu_name()
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     return (f"machine: {cpu} ({platform.processor() or platform.machine()}), {os.cpu_count()} logical CPUs, "
             f"timed on 1 core, load average {load:.2f}; python {sys.version.split()[0]}, numpy {np.__version__}, "

@@ -113,7 +113,7 @@ def cmd_estimate(args) -> int:
     from .estimation.offline import EstimateConfig, estimate_db
     from .estimation.registry import make_estimator
 
-    device = args.device or ("cuda" if _cuda() else "cpu")
+    device = _device(args)
     est = make_estimator(args.estimator, weights=args.weights, device=device)
     out = args.out or (args.db / f"motion_{args.estimator}_step{args.step}.parquet")
     devices = args.devices
@@ -128,6 +128,11 @@ def cmd_estimate(args) -> int:
         print(f"wrote {out}: {len(table)} pairs of {len(table.videos())} videos, {valid} valid "
               f"({100 * valid / max(1, len(table)):.1f} %), estimator {est.name}")
     return 0
+
+
+def _device(args) -> str:
+    """``--device``, else ``cuda`` when available, else ``cpu``."""
+    return args.device or ("cuda" if _cuda() else "cpu")
 
 
 def _cuda() -> bool:
@@ -190,7 +195,7 @@ def cmd_evaluate(args) -> int:
     from .evaluation.evaluate import EvaluateConfig, evaluate, format_results, write_figures, write_outputs
 
     motion = args.motion or _default_motion(args.db)
-    device = args.device or ("cuda" if _cuda() else "cpu")
+    device = _device(args)
     ev = evaluate(args.db, args.checkpoint, motion=motion,
                   config=EvaluateConfig(split=args.split, target=args.target, inputs=args.inputs, device=device,
                                         checkpoint_names=args.names or []))
@@ -249,7 +254,7 @@ def cmd_bench_estimators(args) -> int:
     from .io.atomic import atomic_write_json, atomic_write_text
     from .utils.progress import RichProgress
 
-    device = args.device or ("cuda" if _cuda() else "cpu")
+    device = _device(args)
     ests = {}
     for name in args.estimators:
         if name == "loftr" and not args.loftr_weights:

@@ -158,6 +158,10 @@ class SequenceDataset(Dataset):
         self._vid = {v: k for k, v in enumerate(self.video_ids)}
         self.input_size = tuple(input_size) if input_size is not None else None
         self.pair_range = pair_range
+        n = index.spec.recall
+        lo, hi = pair_range if pair_range is not None else (n, n - 1)
+        self._pair_pos = list(range(lo, hi + 1))  # sequence positions of the frames of the needed pairs
+        self._want = sorted(set(range(n)) | set(self._pair_pos))  # positions read per item
 
     def __len__(self) -> int:
         return len(self.index)
@@ -166,18 +170,20 @@ class SequenceDataset(Dataset):
         v = str(self.index.video[i])
         idx = self.index.frame_indices(i)
         item = {"video": self._vid[v], "frames": torch.from_numpy(idx), "anchor": bool(self.anchors[i])}
-        to_t = lambda a: torch.from_numpy(np.ascontiguousarray(a)).permute(0, 3, 1, 2).contiguous()  # noqa: E731
         if self.input_size is None:
-            item["clip"] = to_t(self.db.read(v, idx))
+            item["clip"] = _to_tchw(self.db.read(v, idx))
             return item
         n = self.index.spec.recall
-        lo, hi = self.pair_range if self.pair_range is not None else (n, n - 1)
-        want = sorted(set(range(n)) | set(range(lo, hi + 1)))
-        got = dict(zip(want, self.db.read(v, idx[want])))
-        item["recall"] = to_t(resize_frames(np.stack([got[k] for k in range(n)]), self.input_size))
+        got = dict(zip(self._want, self.db.read(v, idx[self._want])))
+        item["recall"] = _to_tchw(resize_frames(np.stack([got[k] for k in range(n)]), self.input_size))
         if self.pair_range is not None:
-            item["pairs"] = to_t(np.stack([got[k] for k in range(lo, hi + 1)]))
+            item["pairs"] = _to_tchw(np.stack([got[k] for k in self._pair_pos]))
         return item
+
+
+def _to_tchw(frames: np.ndarray) -> torch.Tensor:
+    """uint8 ``(T, H, W, 3)`` -> contiguous ``(T, 3, H, W)`` tensor."""
+    return torch.from_numpy(np.ascontiguousarray(frames)).permute(0, 3, 1, 2).contiguous()
 
 
 def make_sampler(kind: str, anchors: np.ndarray, *, weight: float = 5.0, num_samples: int | None = None,

@@ -29,6 +29,7 @@ from ..io.store import FrameStore
 from ..prediction.checkpoint import load_predictor
 from ..prediction.data import PairMotions
 from ..prediction.model import predict
+from ..prediction.module import needed_pairs
 from ..prediction.taylor import taylor
 
 __all__ = ["EvaluateConfig", "evaluate", "summarize"]
@@ -100,15 +101,14 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
         sigma = sigma_from_table(table, train)
     anchors = anchor_mask(index, table, sigma)
     uses_history = any(m.history for m, _ in models)
-    k0 = 0 if uses_history else max(0, spec.recall - 4)  # pairs whose validity a sequence needs
+    k0 = needed_pairs(spec.recall, spec.preview, uses_history)[0]  # pairs whose validity a sequence needs
     frames = np.stack([index.frame_indices(i) for i in range(len(index))])
     duv_pairs, valid_pairs = _pairs(PairMotions(target_table, dn), index.video, frames, spec.length - 1)
-    if cfg.inputs == "estimator" and target_table is not table:
-        in_pairs, in_valid = _pairs(PairMotions(table, dn), index.video, frames, spec.length - 1)
-        duv_pairs = np.concatenate([in_pairs[:, : spec.recall - 1], duv_pairs[:, spec.recall - 1 :]], axis=1)
-        valid_pairs = np.concatenate([in_valid[:, : spec.recall - 1], valid_pairs[:, spec.recall - 1 :]], axis=1)
+    if cfg.inputs == "estimator" and target_table is not table:  # the recall pairs from the estimator's table
+        r = spec.recall - 1
+        duv_pairs[:, :r], valid_pairs[:, :r] = _pairs(PairMotions(table, dn), index.video, frames[:, : r + 1], r)
     recall_duv = torch.from_numpy(np.nan_to_num(duv_pairs[:, : spec.recall - 1]))  # what history models see
-    hist = recall_duv[:, max(0, spec.recall - 4):]
+    hist = recall_duv[:, needed_pairs(spec.recall, spec.preview)[0]:]  # what Taylor O(2) needs
     target = torch.from_numpy(np.nan_to_num(duv_pairs[:, spec.recall - 1 :]))
     ok = valid_pairs[:, k0:].all(axis=1)
     if mprev > 1:

@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from .. import WORK_SIZE
+from ..io.video import shrink
 
 __all__ = ["Circle", "CropBox", "crop_box_for_circle", "content_bounds", "full_frame_box", "apply_crop"]
 
@@ -189,7 +190,5 @@ def _box_inside(x0: int, y0: int, w: int, h: int, cx: float, cy: float, r: float
 def apply_crop(frame: np.ndarray, box: CropBox) -> np.ndarray:
     """Crop and resize one uint8 RGB frame ``(H, W, 3)`` to ``box.out_size`` -> ``(h, w, 3)`` (the same
     resampling as ``prepare``: :func:`endomotion.io.video.shrink`)."""
-    from ..io.video import shrink
-
     sub = frame[box.y0 : box.y0 + box.h, box.x0 : box.x0 + box.w]
     return np.ascontiguousarray(shrink(sub, box.out_size))

@@ -27,7 +27,7 @@ class PairMotions:
             raise MotionTableError(f"the motion table has no pairs with step {step} (its steps: "
                                    f"{sorted(set(table.step.tolist()))}); it must match dn")
         self.step = step
-        self.by_video: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self.by_video: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         for v in table.videos():
             t = table.for_video(v)
             t = t.select(t.step == step)
@@ -36,12 +36,12 @@ class PairMotions:
             valid = np.zeros(n, bool)
             duv[t.frame] = t.duv
             valid[t.frame] = t.valid
-            self.by_video[v] = (duv, valid, np.array(n))
+            self.by_video[v] = (duv, valid)
 
     def __call__(self, video: str, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        duv, valid, n = self.by_video.get(video, (np.zeros((0, 4, 2), np.float32), np.zeros(0, bool), np.array(0)))
+        duv, valid = self.by_video.get(video, (np.zeros((0, 4, 2), np.float32), np.zeros(0, bool)))
         f = frames[:-1]
-        ok = f < int(n)
+        ok = f < len(duv)
         out = np.full((len(f), 4, 2), np.nan, np.float32)
         out[ok] = duv[f[ok]]
         v = np.zeros(len(f), bool)
@@ -107,7 +107,6 @@ class SequenceDataModule(L.LightningDataModule):
                 raise StoreError(f"{db}: targets=truth needs truth.parquet (synthetic videos)")
             motions_src = read_motion_table(p)
         self.motions = PairMotions(motions_src, cfg.dn) if motions_src is not None else None
-        self.video_ids = sorted(set(self.train_videos) | set(self.val_videos))
 
     def _loader(self, ds, *, sampler=None, shuffle=False) -> DataLoader:
         w = self.cfg.num_workers
@@ -121,7 +120,6 @@ class SequenceDataModule(L.LightningDataModule):
             offset = int(np.random.default_rng([self.cfg.seed, epoch]).integers(self.spec.dn))
             index = index.shifted(offset)
         anchors = anchor_mask(index, self.table, self.sigma, anchor_shift=self.cfg.anchor_shift)
-        self.train_anchor_fraction = float(anchors.mean())
         ds = _WithMotions(self.db_root, index, anchors, self.motions, self.cfg)
         sampler = make_sampler(self.cfg.sampler, anchors, weight=self.cfg.anchor_weight,
                                num_samples=self.cfg.samples_per_epoch, seed=self.cfg.seed + epoch)

@@ -41,7 +41,6 @@ class PredictionModule(L.LightningModule):
         self._estimator = [estimator]  # a list: not a submodule, so it stays out of the checkpoint
         self.geometric = SequenceGeometric(cfg.geometric)
         self.photometric = build_photometric(cfg.photometric)
-        self.sigma = sigma
         from ..config import to_dict
         self.save_hyperparameters({"config": to_dict(cfg), "sigma": sigma})
 

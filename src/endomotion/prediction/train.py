@@ -10,22 +10,14 @@ import lightning as L
 import torch
 
 from ..config import from_dict, to_dict
+from ..estimation.train import resolve_precision
 from ..io.atomic import atomic_write_text
 from .checkpoint import save_predictor
 from .config import PredictorTrainConfig
 from .data import SequenceDataModule
 from .module import PredictionModule
 
-__all__ = ["train_predictor", "resolve_precision"]
-
-
-def resolve_precision(precision: str, accelerator: str) -> str:
-    if precision != "auto":
-        return precision
-    use_gpu = accelerator in ("gpu", "cuda") or (accelerator == "auto" and torch.cuda.is_available())
-    if use_gpu and torch.cuda.is_available() and torch.cuda.is_bf16_supported():
-        return "bf16-mixed"
-    return "16-mixed" if use_gpu else "32"
+__all__ = ["train_predictor"]
 
 
 def _estimator(cfg: PredictorTrainConfig):

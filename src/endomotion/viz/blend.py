@@ -18,8 +18,8 @@ from torch import Tensor
 
 from ..errors import VideoError
 from ..geometry import Size, rescale_duv, warp_to_target
-from ..io.atomic import atomic_path
-from ..io.video import VideoWriter
+from ..io.atomic import atomic_write_bytes
+from ..io.video import write_video
 
 __all__ = ["luminance", "blend", "prediction_blend", "side_by_side", "write_blend_png", "write_blend_video"]
 
@@ -156,8 +156,7 @@ def write_blend_png(path: str | os.PathLike, image: np.ndarray) -> Path:
     if not ok:
         raise ValueError(f"could not encode a {img.shape} image as PNG")
     path = Path(path)
-    with atomic_path(path) as tmp:
-        tmp.write_bytes(buf.tobytes())
+    atomic_write_bytes(path, buf.tobytes())
     return path
 
 
@@ -174,7 +173,5 @@ def write_blend_video(path: str | os.PathLike, frames: list[np.ndarray], fps: fl
         raise ValueError(f"all frames must have one size, got {sorted({f.shape for f in fs})}")
     ph, pw = shape[0] % 2, shape[1] % 2
     path = Path(path)
-    with VideoWriter(path, fps) as w:
-        for f in fs:
-            w.write(np.pad(f, ((0, ph), (0, pw), (0, 0))) if ph or pw else f)
+    write_video(path, (np.pad(f, ((0, ph), (0, pw), (0, 0))) if ph or pw else f for f in fs), fps)
     return path

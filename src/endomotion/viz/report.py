@@ -134,6 +134,24 @@ def _read_results(run_dir: Path) -> dict:
     return results
 
 
+def _html_table(results: dict, table_id: str) -> list[str]:
+    """The results table (best value per column in bold) as HTML lines."""
+    e = html.escape
+    header, cells, flags = _rows(results)
+    out = [f'<table id="{e(table_id)}">', "<thead><tr>" + "".join(f"<th>{e(c)}</th>" for c in header) + "</tr></thead>",
+           "<tbody>"]
+    out += ["<tr>" + "".join(f'<td class="best">{e(c)}</td>' if b else f"<td>{e(c)}</td>" for c, b in zip(row, fl))
+            + "</tr>" for row, fl in zip(cells, flags)]
+    return out + ["</tbody>", "</table>"]
+
+
+def _md_table(results: dict) -> list[str]:
+    """The results table as Markdown lines."""
+    header, cells, flags = _rows(results)
+    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header),
+            *("| " + " | ".join(f"**{c}**" if b else c for c, b in zip(row, fl)) + " |" for row, fl in zip(cells, flags))]
+
+
 def _caption(results: dict) -> str:
     seen = ""
     if results.get("target") == "truth" and results.get("inputs"):
@@ -165,7 +183,6 @@ def write_report(run_dir: Path, *, title: str = "endomotion report") -> tuple[Pa
     db = str(results.get("db", "unknown"))
     db_name = Path(db).name or db
     created = _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z")
-    header, cells, flags = _rows(results)
     wil = _wilcoxon(results)
     caption = _caption(results)
     more = [(d.name, _read_results(d)) for d in sorted(run_dir.iterdir()) if (d / "results.json").is_file()]
@@ -177,24 +194,14 @@ def write_report(run_dir: Path, *, title: str = "endomotion report") -> tuple[Pa
                     '<meta name="viewport" content="width=device-width, initial-scale=1">',
                     f"<title>{e(title)}</title>", f"<style>{_CSS}</style>", f"<script>{_SCRIPT}</script>",
                     "</head>", "<body>", f"<h1>{e(title)}</h1>", f'<p class="meta">{e(run_dir.name)} · {e(created)}</p>',
-                    "<h2>Results</h2>", f"<p>{e(caption)}</p>", '<table id="results-table">',
-                    "<thead><tr>" + "".join(f"<th>{e(c)}</th>" for c in header) + "</tr></thead>", "<tbody>"]
-    for row, fl in zip(cells, flags):
-        h.append("<tr>" + "".join(f'<td class="best">{e(c)}</td>' if b else f"<td>{e(c)}</td>"
-                                  for c, b in zip(row, fl)) + "</tr>")
-    h += ["</tbody>", "</table>"]
+                    "<h2>Results</h2>", f"<p>{e(caption)}</p>", *_html_table(results, "results-table")]
     if wil:
         h += ["<p>Paired Wilcoxon signed-rank tests:</p>", '<table id="wilcoxon-table">',
               "<thead><tr><th>subset</th><th>pair</th><th>statistic</th><th>p</th></tr></thead>", "<tbody>"]
         h += ["<tr>" + "".join(f"<td>{e(c)}</td>" for c in r) + "</tr>" for r in wil]
         h += ["</tbody>", "</table>"]
     for name, res in more:  # further evaluations of the same run (e.g. against the estimator)
-        hd, cl, fl_ = _rows(res)
-        h += [f"<h3>{e(name)}</h3>", f"<p>{e(_caption(res))}</p>", f'<table id="results-table-{e(name)}">',
-              "<thead><tr>" + "".join(f"<th>{e(c)}</th>" for c in hd) + "</tr></thead>", "<tbody>"]
-        h += ["<tr>" + "".join(f'<td class="best">{e(c)}</td>' if b else f"<td>{e(c)}</td>"
-                               for c, b in zip(row, fl)) + "</tr>" for row, fl in zip(cl, fl_)]
-        h += ["</tbody>", "</table>"]
+        h += [f"<h3>{e(name)}</h3>", f"<p>{e(_caption(res))}</p>", *_html_table(res, f"results-table-{name}")]
     h.append("<h2>Figures</h2>")
     if not figures:
         h.append("<p>No figures (PNG files) in the run directory.</p>")
@@ -210,15 +217,12 @@ def write_report(run_dir: Path, *, title: str = "endomotion report") -> tuple[Pa
     h += ["</tbody>", "</table>", "</body>", "</html>", ""]
 
     md: list[str] = [f"# {title}", "", f"{run_dir.name} · {created}", "", "## Results", "", caption, "",
-                     "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    md += ["| " + " | ".join(f"**{c}**" if b else c for c, b in zip(row, fl)) + " |" for row, fl in zip(cells, flags)]
+                     *_md_table(results)]
     if wil:
         md += ["", "Paired Wilcoxon signed-rank tests:", "", "| subset | pair | statistic | p |", "|---|---|---|---|"]
         md += [f"| {' | '.join(r)} |" for r in wil]
     for name, res in more:
-        hd, cl, fl_ = _rows(res)
-        md += ["", f"### {name}", "", _caption(res), "", "| " + " | ".join(hd) + " |", "|" + "---|" * len(hd)]
-        md += ["| " + " | ".join(f"**{c}**" if b else c for c, b in zip(row, fl)) + " |" for row, fl in zip(cl, fl_)]
+        md += ["", f"### {name}", "", _caption(res), "", *_md_table(res)]
     md += ["", "## Figures", ""]
     md += [f"![{p.relative_to(run_dir).as_posix()}]({p.relative_to(run_dir).as_posix()})" for p in figures] or \
           ["No figures (PNG files) in the run directory."]
