@@ -26,11 +26,15 @@ test: $(STAMP)
 clean:
 	rm -rf demo-run .pytest_cache build src/*.egg-info
 
-# Reproduce the shipped estimator checkpoint (src/endomotion/weights/estimator_default.pt); CPU, ~25 min on 2 idle cores.
+# Reproduce the shipped estimator checkpoint (src/endomotion/weights/estimator_default.pt) on a CPU, in two stages:
+# stage 1 (preset estimator_default: rho = 32 px, float32, 600 steps, ~34 min on 2 cores), stage 2 (preset
+# estimator_default_finetune: rho = 48 px, bf16 autocast, 3600 steps, ~85 min on 2 cores with AVX512-BF16).
+# The inference settings it recommends (meta "inference": autocast, refinement passes) are in the stage-2 preset.
 ESTDIR := runs/estimator_default_data
 estimator: $(STAMP)
 	$(BIN)/endomotion synth $(ESTDIR)/videos --videos 6 --seconds 20 --seed 7000 --size 640x360 --camera still --prefix still
 	$(BIN)/endomotion synth $(ESTDIR)/videos --videos 4 --seconds 20 --seed 7100 --size 640x360 --camera still --prefix stilltex --texture ../shared/data/endo_crops_240x320.npy
 	$(BIN)/endomotion prepare $(ESTDIR)/videos --out $(ESTDIR)/db --seed 0
 	$(BIN)/endomotion train-estimator $(ESTDIR)/db --preset estimator_default --out runs/estimator_default
-	mkdir -p src/endomotion/weights && cp runs/estimator_default/estimator.pt src/endomotion/weights/estimator_default.pt
+	$(BIN)/endomotion train-estimator $(ESTDIR)/db --preset estimator_default_finetune --set init_weights=runs/estimator_default/estimator.pt --out runs/estimator_default_ft
+	mkdir -p src/endomotion/weights && cp runs/estimator_default_ft/estimator.pt src/endomotion/weights/estimator_default.pt

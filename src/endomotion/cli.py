@@ -25,6 +25,29 @@ def _size(text: str) -> tuple[int, int]:
     return h, w
 
 
+AMP_CHOICES = ("auto", "bf16", "fp16", "none")  # = estimation.deep.AMP_CHOICES (not imported: keeps --help fast)
+
+
+def _nonnegative_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return v
+
+
+def _add_deep_options(s, many: bool = False) -> None:
+    """``--amp``/``--refine`` of the deep estimator (``many``: several values, one benchmark row each)."""
+    n = {"nargs": "+"} if many else {}
+    s.add_argument("--amp", choices=AMP_CHOICES, **n,
+                   help="deep: autocast dtype (auto: bf16 on CUDA with bf16 and on CPUs with native bf16; "
+                        "default: the checkpoint's recommendation)")
+    s.add_argument("--refine", type=_nonnegative_int, **n,
+                   help="deep: residual refinement passes after the first (default: the checkpoint's recommendation)")
+
+
 def _positive_int(text: str) -> int:
     try:
         v = int(text)
@@ -114,7 +137,7 @@ def cmd_estimate(args) -> int:
     from .estimation.registry import make_estimator
 
     device = _device(args)
-    est = make_estimator(args.estimator, weights=args.weights, device=device)
+    est = make_estimator(args.estimator, weights=args.weights, device=device, **_deep_options(args))
     out = args.out or (args.db / f"motion_{args.estimator}_step{args.step}.parquet")
     devices = args.devices
     if device.startswith("cuda:"):  # one chosen card
@@ -128,6 +151,20 @@ def cmd_estimate(args) -> int:
         print(f"wrote {out}: {len(table)} pairs of {len(table.videos())} videos, {valid} valid "
               f"({100 * valid / max(1, len(table)):.1f} %), estimator {est.name}")
     return 0
+
+
+def _deep_options(args) -> dict:
+    """``--amp``/``--refine`` for the deep estimator (absent: the checkpoint's recommended settings)."""
+    if getattr(args, "estimator", "deep") != "deep":
+        if args.amp is not None or args.refine is not None:
+            raise UsageError("--amp and --refine apply to the deep estimator only")
+        return {}
+    out = {}
+    if args.amp is not None:
+        out["amp"] = None if args.amp == "none" else args.amp
+    if args.refine is not None:
+        out["refine"] = args.refine
+    return out
 
 
 def _device(args) -> str:
@@ -249,6 +286,8 @@ def cmd_bench_estimators(args) -> int:
     import dataclasses
     import tempfile
 
+    import torch
+
     from .estimation.registry import make_estimator
     from .evaluation.bench import bench_estimators, format_bench, make_bench_db
     from .io.atomic import atomic_write_json, atomic_write_text
@@ -256,11 +295,32 @@ def cmd_bench_estimators(args) -> int:
 
     device = _device(args)
     ests = {}
+    timing_only = set()
     for name in args.estimators:
         if name == "loftr" and not args.loftr_weights:
-            print("note: loftr skipped (give --loftr-weights to include it)", file=sys.stderr)
+            if args.loftr_random:
+                from .estimation.features import LoFTREstimator
+
+                e = LoFTREstimator(None, device=device, allow_random=True)
+                e.name = "loftr_ransac (random weights)"
+                ests[e.name] = e
+                timing_only.add(e.name)
+            else:
+                print("note: loftr skipped (give --loftr-weights to include it, or --loftr-random to time it)",
+                      file=sys.stderr)
             continue
-        w = args.weights if name == "deep" else (args.loftr_weights if name == "loftr" else None)
+        if name == "deep":  # one row per --amp x --refine combination
+            for amp in args.amp or ["default"]:
+                for refine in args.refine or [None]:
+                    kw = {"refine": refine} if refine is not None else {}
+                    if amp != "default":
+                        kw["amp"] = None if amp == "none" else amp
+                    e = make_estimator(name, weights=args.weights, device=device, **kw)
+                    dtype = {None: "fp32", torch.bfloat16: "bf16", torch.float16: "fp16"}[e.amp_dtype]
+                    passes = e.refine + 1
+                    ests[f"{e.name} ({passes} pass{'es' if passes > 1 else ''}, {dtype})"] = e
+            continue
+        w = args.loftr_weights if name == "loftr" else None
         e = make_estimator(name, weights=w, device=device)
         ests[e.name] = e
     with tempfile.TemporaryDirectory() as tmp:
@@ -268,7 +328,8 @@ def cmd_bench_estimators(args) -> int:
         if db is None:
             with RichProgress() as progress:
                 db = make_bench_db(Path(tmp), seed=args.seed, progress=progress)
-        rows = bench_estimators(db, ests, pairs=args.pairs, seed=args.seed, device=device)
+        rows = bench_estimators(db, ests, pairs=args.pairs, seed=args.seed, device=device,
+                                timing_only=frozenset(timing_only))
     table = format_bench(rows)
     print(table)
     if args.out:
@@ -357,6 +418,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--weights", help="deep: estimator checkpoint or the authors' TorchScript file (default: shipped); "
                                      "loftr: kornia LoFTR weights (required)")
     s.add_argument("--step", type=_positive_int, default=5, help="frame step dn of the pairs (t, t+dn)")
+    _add_deep_options(s)
     s.add_argument("--out", type=Path, help="output Parquet (default: DB/motion_ESTIMATOR_stepN.parquet)")
     s.add_argument("--split", choices=["train", "val", "test"], help="only videos of this split")
     s.add_argument("--batch-size", type=_positive_int)
@@ -420,7 +482,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--estimators", nargs="+", default=["deep", "sift", "magsac", "orb", "loftr"],
                    choices=["deep", "sift", "magsac", "orb", "loftr"])
     s.add_argument("--weights", help="deep estimator weights (default: shipped)")
+    _add_deep_options(s, many=True)
     s.add_argument("--loftr-weights", help="kornia LoFTR weights (LoFTR is skipped without them)")
+    s.add_argument("--loftr-random", action="store_true",
+                   help="without --loftr-weights: time LoFTR's network with random weights (speed and memory only, "
+                        "not scored; its cost does not depend on the weights)")
     s.add_argument("--pairs", type=_positive_int, default=200)
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--device")

@@ -80,6 +80,18 @@ class TestErrors:
         r = run("estimate", tmp_path / "db", "--weights", w)
         assert r.returncode in (1, 2) and "Traceback" not in r.stderr
 
+    def test_deep_options_only_for_deep(self, tmp_path):
+        r = run("estimate", tmp_path, "--estimator", "sift", "--refine", "1")
+        assert "--refine apply to the deep estimator only" in one_line_error(r, 2)
+        assert run("estimate", tmp_path, "--refine", "-1").returncode == 2
+        assert run("estimate", tmp_path, "--amp", "int4").returncode == 2
+
+    def test_amp_choices_match_the_library(self):
+        from endomotion.cli import AMP_CHOICES
+        from endomotion.estimation.deep import AMP_CHOICES as LIB
+
+        assert AMP_CHOICES == LIB
+
     def test_loftr_without_weights(self, tmp_path):
         r = run("estimate", tmp_path, "--estimator", "loftr")
         assert "--weights" in one_line_error(r, 1)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -11,8 +12,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from endomotion.errors import EndomotionError
+from endomotion.errors import ConfigError, EndomotionError
 from endomotion.estimation.base import Estimator
+from endomotion.estimation import deep as deep_mod
 from endomotion.estimation.deep import (
     CONVENTION,
     DeepEstimator,
@@ -23,11 +25,12 @@ from endomotion.estimation.deep import (
     homography_net18,
     load_authors_torchscript,
     load_estimator,
+    load_weights_into,
     resize_for_net,
     save_estimator,
 )
 from endomotion.estimation.homography_data import PairSynthesisConfig, make_batch
-from endomotion.estimation.train import EstimatorTrainConfig, estimator_loss, train_estimator
+from endomotion.estimation.train import EstimatorModule, EstimatorTrainConfig, estimator_loss, train_estimator
 from endomotion.geometry import homography_to_duv, invert_duv, rescale_duv
 from endomotion.io.store import FrameStore, FrameWriter, VideoEntry
 
@@ -100,6 +103,120 @@ def test_deep_estimator_rescales_to_the_callers_resolution():
     nan = ConstNet(torch.full((4, 2), float("nan")))
     bad = DeepEstimator(nan, input_size=(60, 80), channels_last=False).estimate(a[:2], a[:2])
     assert not bad.valid.any() and torch.isnan(bad.duv).all()
+
+
+class HalfShiftNet(nn.Module):
+    """Measures the translation of a bright blob (intensity centroids) and reports half of it: a deliberately
+    weak estimator whose refinement has a known answer (1 - 0.5 ** (refine + 1) of the true shift)."""
+
+    backbone_name = "fake"
+
+    def forward(self, a, b):
+        def centroid(img):
+            w = img.sum(1)                                       # (n, h, w)
+            ys, xs = torch.meshgrid(torch.arange(w.shape[1], dtype=w.dtype), torch.arange(w.shape[2], dtype=w.dtype),
+                                    indexing="ij")
+            m = w.sum((1, 2))
+            return torch.stack([(w * xs).sum((1, 2)) / m, (w * ys).sum((1, 2)) / m], dim=-1)
+
+        shift = 0.5 * (centroid(a) - centroid(b))               # duv of a translation: c_a - c_b
+        return shift[:, None, :].expand(-1, 4, 2).contiguous()
+
+
+def blob_pair(shift_xy, size=(60, 80), sigma=4.0):
+    """Frame t with a Gaussian blob at the centre; frame t+dn after the camera moved by shift (scene moves -shift)."""
+    h, w = size
+    ys, xs = torch.meshgrid(torch.arange(h, dtype=torch.float32), torch.arange(w, dtype=torch.float32), indexing="ij")
+    def img(cx, cy):
+        g = torch.exp(-((xs - cx) ** 2 + (ys - cy) ** 2) / (2 * sigma**2))
+        return g.expand(1, 3, h, w).clone()
+    cx, cy = (w - 1) / 2, (h - 1) / 2
+    return img(cx, cy), img(cx - shift_xy[0], cy - shift_xy[1])
+
+
+@pytest.mark.parametrize("refine", [0, 1, 2, 3])
+def test_refinement_composes_residuals_known_answer(refine):
+    shift = (8.0, -4.0)
+    a, b = blob_pair(shift)
+    est = DeepEstimator(HalfShiftNet(), input_size=(60, 80), channels_last=False, refine=refine)
+    out = est.estimate(a, b)
+    expect = torch.tensor(shift) * (1 - 0.5 ** (refine + 1))
+    assert out.valid.all()
+    assert torch.allclose(out.duv[0], expect.expand(4, 2), atol=0.05), (out.duv[0], expect)
+
+
+def test_refinement_keeps_invalid_pairs_invalid_and_rejects_negative_passes():
+    nan = ConstNet(torch.full((4, 2), float("nan")))
+    a = torch.rand(2, 3, 60, 80)
+    out = DeepEstimator(nan, input_size=(60, 80), channels_last=False, refine=2).estimate(a, a)
+    assert not out.valid.any() and torch.isnan(out.duv).all()
+    assert len(nan.seen) == 3                                    # every pass ran, none produced a number
+    with pytest.raises(ValueError, match="refine"):
+        DeepEstimator(nan, input_size=(60, 80), refine=-1)
+
+
+def test_forward_is_torchvisions_and_the_head_stays_float32_under_autocast():
+    torch.manual_seed(0)
+    net = homography_net18().eval()
+    with torch.no_grad():
+        net.backbone.fc.weight.normal_(std=0.05)
+        net.backbone.fc.bias.uniform_(-30, 30)                   # outputs of tens of pixels
+    a, b = torch.rand(2, 3, 64, 80), torch.rand(2, 3, 64, 80)
+    with torch.no_grad():
+        x = (torch.cat([a, b], 1) - net.mean) / net.std
+        assert torch.allclose(net(a, b), net.backbone(x).view(-1, 4, 2), atol=1e-5)
+        ref = net(a, b)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            low = net(a, b)
+    assert low.dtype == torch.float32
+    assert (low - ref).abs().max() < 0.5 and not torch.equal(low, ref)   # bf16 body, float32 head
+
+
+def test_autocast_choice(monkeypatch):
+    cpu, cuda = torch.device("cpu"), torch.device("cuda")
+    pick = deep_mod._autocast_dtype
+    assert pick(None, cpu) is None and pick("none", cpu) is None
+    assert pick("bf16", cpu) is torch.bfloat16 and pick("fp16", cpu) is None     # fp16 autocast: CUDA only
+    monkeypatch.setattr(deep_mod, "cpu_has_native_bf16", lambda: False)
+    assert pick("auto", cpu) is None                             # emulated bf16 would be slower than float32
+    monkeypatch.setattr(deep_mod, "cpu_has_native_bf16", lambda: True)
+    assert pick("auto", cpu) is torch.bfloat16
+    assert pick("fp16", cuda) is torch.float16
+    with pytest.raises(ValueError, match="amp"):
+        pick("int4", cpu)
+    assert isinstance(deep_mod.cpu_has_native_bf16(), bool)
+
+
+def test_inference_recommendation_is_validated():
+    with pytest.raises(ConfigError, match="inference_amp"):
+        EstimatorTrainConfig(inference_amp="int8")
+    with pytest.raises(ConfigError, match="inference_refine"):
+        EstimatorTrainConfig(inference_refine=-1)
+
+
+def test_checkpoint_recommends_inference_settings(tmp_path):
+    net = homography_net18()
+    p = save_estimator(tmp_path / "e.pt", net, {"input_size": (60, 80), "inference": {"amp": "bf16", "refine": 1}})
+    e = load_estimator(p)
+    assert e.refine == 1 and e.amp == "bf16" and e.amp_dtype is torch.bfloat16
+    e = load_estimator(p, amp=None, refine=0)                    # the caller overrides
+    assert e.refine == 0 and e.amp_dtype is None
+    plain = load_estimator(save_estimator(tmp_path / "plain.pt", net, {"input_size": (60, 80)}))
+    assert plain.refine == 0 and plain.amp_dtype is None          # no recommendation: float32, one pass
+    bad = save_estimator(tmp_path / "bad.pt", net, {"inference": {"refine": -1}})
+    with pytest.raises(EndomotionError, match="refine"):
+        load_estimator(bad)
+
+
+def test_load_weights_into_checks_the_backbone(tmp_path):
+    torch.manual_seed(0)
+    src = homography_net18()
+    p = save_estimator(tmp_path / "r18.pt", src, {"rho": 32.0})
+    dst = homography_net18()
+    assert load_weights_into(dst, p)["rho"] == 32.0
+    assert all(torch.equal(v, dst.state_dict()[k]) for k, v in src.state_dict().items())
+    with pytest.raises(EndomotionError, match="resnet18 estimator.*resnet34"):
+        load_weights_into(homography_net("resnet34"), p)
 
 
 def test_resize_for_net_maps_corner_pixels_to_corner_pixels():
@@ -316,3 +433,19 @@ def test_train_estimator_tiny_run(tmp_path):
     assert load_estimator(last).input_size == (60, 80)           # Lightning checkpoints load too
     assert (tmp_path / "run" / "logs").is_dir()
     assert torch.are_deterministic_algorithms_enabled() is False  # global state restored
+    assert not Path(meta["trained_on"]["db"]).is_absolute()      # no absolute paths in shipped metadata
+
+    # fine-tuning: a second run starts from the first one's weights
+    assert meta["inference"] == {"amp": None, "refine": 0} and est.refine == 0
+    ft = dataclasses.replace(cfg, out_dir=str(tmp_path / "ft"), init_weights=str(path), epochs=1, rho=24.0,
+                             inference_amp="bf16", inference_refine=1)
+    module = EstimatorModule(ft)
+    assert all(torch.allclose(v, module.model.state_dict()[k]) for k, v in est.model.state_dict().items())
+    ft_path = train_estimator(db, None, ft, command="pytest ft")
+    ft_est = load_estimator(ft_path)
+    ft_meta = ft_est.meta
+    assert ft_meta["inference"] == {"amp": "bf16", "refine": 1} and ft_est.refine == 1   # the recommendation applies
+    assert ft_meta["init_weights"] == "estimator.pt"            # outside the working directory: its name only
+    assert ft_meta["rho"] == 24.0 and ft_meta["metrics"]["global_step"] == 3
+    with pytest.raises(EndomotionError, match="resnet18 estimator"):
+        EstimatorModule(dataclasses.replace(ft, backbone="resnet34"))

@@ -155,6 +155,41 @@ def test_rejection_sampling_keeps_quadrilaterals_inside_the_canvas():
         sample_quads(1, (100, 100), out, (1.0, 1.0), g)
 
 
+def test_camera_prior_known_answers():
+    canvas, out = (306, 408), (240, 320)
+    corners = image_corners(out, dtype=torch.float64)
+    rel = corners - corners.mean(0)
+    # prior off: exactly the paper's draws (no extra random numbers consumed)
+    a = sample_quads(50, canvas, out, (48.0, 48.0), torch.Generator().manual_seed(3))
+    b = sample_quads(50, canvas, out, (48.0, 48.0), torch.Generator().manual_seed(3), camera_prior=0.0, zoom=0.1)
+    assert all(torch.equal(x, y) for x, y in zip(a, b))
+    # translations only: the four corners move alike, up to rho, and inside the canvas
+    tl, d = sample_quads(500, canvas, out, (48.0, 48.0), torch.Generator().manual_seed(0), camera_prior=1.0)
+    assert torch.allclose(d, d[:, :1].expand_as(d)) and (d.abs() <= 48).all()
+    assert d[:, 0].norm(dim=-1).max() > 40                # coherent pans as large as rho
+    quad = tl[:, None, :] + corners + d
+    assert (quad >= 0).all() and (quad[..., 0] <= 407).all() and (quad[..., 1] <= 305).all()
+    # zoom only: offsets proportional to the corner's position about the centre, one factor per draw
+    _, d = sample_quads(200, canvas, out, (0.0, 0.0), torch.Generator().manual_seed(1), camera_prior=1.0, zoom=0.1)
+    s = d / rel
+    assert torch.allclose(s, s[:, :1, :1].expand_as(s)) and (s.abs() <= 0.1).all() and s.abs().max() > 0.05
+    # roll only: corners rotate rigidly about the centre
+    _, d = sample_quads(200, canvas, out, (0.0, 0.0), torch.Generator().manual_seed(2), camera_prior=1.0,
+                        rotate=0.05)
+    moved = rel + d
+    assert torch.allclose(moved.norm(dim=-1), rel.norm(dim=-1).expand(200, 4), atol=1e-9)
+    ang = torch.atan2(moved[..., 1], moved[..., 0]) - torch.atan2(rel[:, 1], rel[:, 0])
+    ang = torch.remainder(ang + torch.pi, 2 * torch.pi) - torch.pi
+    assert torch.allclose(ang, ang[:, :1].expand_as(ang), atol=1e-9) and (ang.abs() <= 0.05 + 1e-12).all()
+    # a mixture: half the candidates are coherent; corner-independent ones are rejected more often, so more than
+    # half of the accepted draws are (about 2/3 at rho = 48 in a 306x408 canvas)
+    cfg = PairSynthesisConfig(out_size=out, camera_prior=0.5, prior_zoom=0.0, prior_rotate_deg=0.0, prior_jitter=0.0)
+    _, d = sample_quads(2000, canvas, out, cfg.rho_xy(), torch.Generator().manual_seed(4), **cfg.prior())
+    coherent = (d - d[:, :1]).abs().amax(dim=(1, 2)) < 1e-9
+    assert 0.5 < coherent.float().mean() < 0.8
+    assert PairSynthesisConfig().prior() == {}
+
+
 # ------------------------------------------------------------------------------------------------ augmentation
 def test_photometric_parameters_are_shared_by_both_frames_of_a_pair():
     frames = to_tensor(scene_frames(4))

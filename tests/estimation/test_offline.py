@@ -136,3 +136,15 @@ class TestBench:
         assert r.n == 8 and 0 <= r.failure_rate <= 1 and r.ms_per_pair > 0 and r.peak_rss_mb > 0
         md = format_bench(rows)
         assert "| sift_ransac |" in md and "machine:" in md
+
+    def test_timing_only_rows_are_timed_not_scored(self, tiny_db):
+        from endomotion.evaluation.bench import bench_estimators, format_bench
+        from endomotion.estimation.features import make_feature_estimator
+        rows = bench_estimators(tiny_db, {"sift_ransac": make_feature_estimator("sift"), "meanshift": MeanShift()},
+                                pairs=8, timing_only=frozenset({"meanshift"}), timing_pairs=3)
+        timed = [r for r in rows if r.estimator == "meanshift"]
+        assert timed and all(r.n <= 3 and r.ms_per_pair > 0 and r.extra["timing_only"] for r in timed)
+        assert all(np.isnan(r.mean) and np.isnan(r.failure_rate) for r in timed)
+        assert all(np.isfinite(r.mean) for r in rows if r.estimator == "sift_ransac")
+        md = format_bench(rows)
+        assert md.count("not scored (timing only)") == len(timed)

@@ -39,7 +39,7 @@ from torch import Tensor, nn
 from .. import WORK_SIZE, __version__
 from ..errors import EndomotionError
 from ..geometry import resize_images as resize_for_net
-from ..geometry import Size, duv_to_homography, homography_to_duv, rescale_duv
+from ..geometry import Size, compose_duv, duv_to_homography, homography_to_duv, rescale_duv, warp_to_reference
 from ..io.atomic import atomic_path
 from .base import EstimatorOutput, check_pair
 
@@ -57,12 +57,15 @@ __all__ = [
     "resize_for_net",
     "save_estimator",
     "load_estimator",
+    "load_weights_into",
     "read_checkpoint",
     "AuthorsTorchScriptEstimator",
     "load_authors_torchscript",
     "authors_duv_to_duv",
     "duv_to_authors_duv",
     "AUTHORS_SIZE",
+    "AMP_CHOICES",
+    "cpu_has_native_bf16",
 ]
 
 BACKBONES = ("resnet18", "resnet34", "resnet50")
@@ -95,7 +98,8 @@ class HomographyNet(nn.Module):
     returns ``duv`` ``(B, 4, 2)`` in ``(x, y)`` pixels at ``(H, W)``: where the corners of ``img_tn`` lie in
     ``img_t``'s pixel coordinates, minus the corners. The first convolution takes the six channels
     ``[img_t, img_tn]``; inputs are normalised inside the module (per-channel ImageNet mean/std constants,
-    not part of the ``state_dict``). State-dict keys are ``backbone.<torchvision resnet keys>``.
+    not part of the ``state_dict``). State-dict keys are ``backbone.<torchvision resnet keys>``. Under
+    autocast the last layer runs in float32 (bf16 would round outputs of ~30 px to 0.125 px).
     """
 
     def __init__(self, backbone: str = "resnet34", *, fc_init_std: float = 1e-3):
@@ -118,7 +122,11 @@ class HomographyNet(nn.Module):
     def forward(self, img_t: Tensor, img_tn: Tensor) -> Tensor:
         x = torch.cat((img_t, img_tn), dim=1)
         x = (x - self.mean.to(x.dtype)) / self.std.to(x.dtype)
-        return self.backbone(x).view(-1, 4, 2)
+        n = self.backbone
+        x = n.maxpool(n.relu(n.bn1(n.conv1(x))))
+        x = torch.flatten(n.avgpool(n.layer4(n.layer3(n.layer2(n.layer1(x))))), 1)
+        with torch.autocast(x.device.type, enabled=False):  # the regression head in float32 under autocast
+            return n.fc(x.float()).view(-1, 4, 2)
 
 
 def homography_net(backbone: str = "resnet34", **kwargs: Any) -> HomographyNet:
@@ -142,30 +150,63 @@ def homography_net50(**kwargs: Any) -> HomographyNet:
 
 
 # ------------------------------------------------------------------------------------------------ estimator
-def _autocast_dtype(amp: str | None) -> torch.dtype | None:
+AMP_CHOICES = ("auto", "bf16", "fp16", "none")
+"""Values of the estimators' ``amp`` option (``None`` = ``"none"``: float32)."""
+
+
+def cpu_has_native_bf16() -> bool:
+    """Whether this CPU computes bfloat16 natively (AVX512-BF16 or AMX-BF16; Linux ``/proc/cpuinfo`` flags).
+
+    Without it, bf16 autocast on a CPU is emulated and slower than float32.
+    """
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    flags = set(line.split(":", 1)[1].split())
+                    return bool(flags & {"avx512_bf16", "amx_bf16"})
+    except OSError:
+        pass
+    return False
+
+
+def _autocast_dtype(amp: str | None, device: torch.device) -> torch.dtype | None:
+    """The autocast dtype of ``amp`` on ``device`` (``None``: float32).
+
+    ``auto``: bf16 on a CUDA device with bf16 and on a CPU with native bf16 (:func:`cpu_has_native_bf16`),
+    else float32. ``fp16`` applies on CUDA only (float32 elsewhere).
+    """
     if amp in (None, "", "none", "32", "fp32"):
         return None
+    if amp == "auto":
+        if device.type == "cuda":
+            return torch.bfloat16 if torch.cuda.is_bf16_supported() else torch.float16
+        return torch.bfloat16 if device.type == "cpu" and cpu_has_native_bf16() else None
     if amp in ("bf16", "bfloat16"):
-        return torch.bfloat16
+        return torch.bfloat16 if device.type in ("cuda", "cpu") else None
     if amp in ("fp16", "16", "float16", "half"):
-        return torch.float16
-    raise ValueError(f"amp must be None, 'bf16' or 'fp16', got {amp!r}")
+        return torch.float16 if device.type == "cuda" else None
+    raise ValueError(f"amp must be one of {', '.join(AMP_CHOICES)} or None, got {amp!r}")
 
 
 class _NetRunner:
-    """Shared machinery: device, resizing, chunking, autocast, rescaling of ``duv``."""
+    """Shared machinery: device, resizing, chunking, autocast, iterative refinement, rescaling of ``duv``."""
 
     name: str = "deep"
 
     def __init__(self, *, input_size: Size, device: str | torch.device, batch_size: int, amp: str | None,
-                 channels_last: bool):
+                 channels_last: bool, refine: int = 0):
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        if int(refine) < 0:
+            raise ValueError(f"refine must be >= 0, got {refine}")
         self.input_size: Size = (int(input_size[0]), int(input_size[1]))
         self.device = torch.device(device)
         self.batch_size = int(batch_size)
-        self.amp_dtype = _autocast_dtype(amp) if self.device.type == "cuda" else None
+        self.amp = amp
+        self.amp_dtype = _autocast_dtype(amp, self.device)
         self.channels_last = bool(channels_last)
+        self.refine = int(refine)
 
     def _run(self, a: Tensor, b: Tensor) -> Tensor:  # (n, 3, h, w) at input_size on device -> (n, 4, 2)
         raise NotImplementedError
@@ -173,6 +214,7 @@ class _NetRunner:
     def to(self, device: str | torch.device) -> "_NetRunner":
         """Move the network to ``device`` (e.g. where Lightning placed a module that holds this estimator)."""
         self.device = torch.device(device)
+        self.amp_dtype = _autocast_dtype(self.amp, self.device)
         for attr in ("model", "module"):
             net = getattr(self, attr, None)
             if isinstance(net, (nn.Module, torch.jit.ScriptModule)):
@@ -181,6 +223,34 @@ class _NetRunner:
 
     def _to_ours(self, out: Tensor) -> Tensor:  # net output -> our duv at input_size
         return out
+
+    def _pass(self, a: Tensor, b: Tensor) -> Tensor:  # one network pass -> our duv (n, 4, 2) float32 at input_size
+        if self.channels_last:
+            a = a.contiguous(memory_format=torch.channels_last)
+            b = b.contiguous(memory_format=torch.channels_last)
+        if self.amp_dtype is not None:
+            with torch.autocast(self.device.type, dtype=self.amp_dtype):
+                out = self._run(a, b)
+        else:
+            out = self._run(a, b)
+        return self._to_ours(out.float())
+
+    def _estimate_at_input_size(self, a: Tensor, b: Tensor) -> Tensor:
+        """``duv`` ``(n, 4, 2)`` at ``input_size``: one pass, then ``refine`` residual passes.
+
+        Refinement: frame ``b`` is warped into ``a``'s coordinates with the motion so far (border pixels
+        repeated, so no black wedges the network never saw in training), the network measures the residual
+        motion ``r`` from ``a`` to the warped frame, and the estimate becomes ``H = H_r @ H``
+        (:func:`~endomotion.geometry.compose_duv`). Large motions, beyond the training range ``rho``, are
+        then measured as a sum of smaller ones.
+        """
+        duv = self._pass(a, b)
+        for _ in range(self.refine):
+            ok = torch.isfinite(duv).flatten(1).all(dim=1)
+            d = torch.where(ok[:, None, None], duv, torch.zeros_like(duv))
+            b_w = warp_to_reference(b, d, padding_mode="border")
+            duv = torch.where(ok[:, None, None], compose_duv(self._pass(a, b_w), d, self.input_size), duv)
+        return duv
 
     def estimate(self, img_t: Tensor, img_tn: Tensor) -> EstimatorOutput:
         """Motion from ``img_t`` to ``img_tn`` (``(B, 3, H, W)`` float in [0, 1]), ``duv`` at ``(H, W)``."""
@@ -192,15 +262,7 @@ class _NetRunner:
                 a = img_t[s : s + self.batch_size].to(self.device, torch.float32, non_blocking=True)
                 b = img_tn[s : s + self.batch_size].to(self.device, torch.float32, non_blocking=True)
                 a, b = resize_for_net(a, self.input_size), resize_for_net(b, self.input_size)
-                if self.channels_last:
-                    a = a.contiguous(memory_format=torch.channels_last)
-                    b = b.contiguous(memory_format=torch.channels_last)
-                if self.amp_dtype is not None:
-                    with torch.autocast(self.device.type, dtype=self.amp_dtype):
-                        out = self._run(a, b)
-                else:
-                    out = self._run(a, b)
-                duv = self._to_ours(out.float())
+                duv = self._estimate_at_input_size(a, b)
                 outs.append(rescale_duv(duv, self.input_size, size))
         duv = torch.cat(outs).to(img_t.device) if outs else img_t.new_zeros((0, 4, 2))
         duv = duv.to(torch.float32)
@@ -219,8 +281,11 @@ class DeepEstimator(_NetRunner):
             rescaled back to the caller's size with :func:`~endomotion.geometry.rescale_duv`.
         device: ``cpu``, ``cuda``, ``cuda:1``...
         batch_size: pairs per forward pass (larger inputs are processed in chunks).
-        amp: ``None``, ``"bf16"`` or ``"fp16"``: autocast on CUDA (ignored on the CPU).
+        amp: ``None`` (float32), ``"bf16"`` (CUDA or CPU autocast), ``"fp16"`` (CUDA only) or ``"auto"``
+            (bf16 on CUDA with bf16 and on CPUs with native bf16, :func:`cpu_has_native_bf16`; else float32).
         channels_last: run in the channels-last memory format.
+        refine: residual passes after the first (0: one pass, the paper's); each warps frame ``t+dn`` with the
+            motion so far and adds the measured residual (see ``_estimate_at_input_size``); each costs one pass.
         meta: checkpoint metadata (kept as ``.meta``).
 
     ``estimate`` returns ``duv`` in float32 on the inputs' device and ``valid`` (``False`` only where the net
@@ -228,10 +293,10 @@ class DeepEstimator(_NetRunner):
     """
 
     def __init__(self, model: HomographyNet, *, input_size: Size = WORK_SIZE, device: str | torch.device = "cpu",
-                 batch_size: int = 32, amp: str | None = None, channels_last: bool = True,
+                 batch_size: int = 32, amp: str | None = None, channels_last: bool = True, refine: int = 0,
                  meta: dict | None = None, name: str | None = None):
         super().__init__(input_size=input_size, device=device, batch_size=batch_size, amp=amp,
-                         channels_last=channels_last)
+                         channels_last=channels_last, refine=refine)
         self.model = model.to(self.device).eval()
         if self.channels_last:
             self.model = self.model.to(memory_format=torch.channels_last)
@@ -365,27 +430,9 @@ def read_checkpoint(path: str | os.PathLike) -> tuple[dict[str, Tensor], dict]:
     raise EndomotionError(f"{p}: not an endomotion estimator checkpoint (no {CHECKPOINT_FORMAT!r} format key)")
 
 
-def load_estimator(path: str | os.PathLike, device: str | torch.device = "cpu", *,
-                   input_size: Size | None = None, batch_size: int = 32, amp: str | None = None,
-                   channels_last: bool = True) -> DeepEstimator:
-    """Load a :class:`DeepEstimator` from :func:`save_estimator`'s file or a Lightning checkpoint.
-
-    Args:
-        path: checkpoint file.
-        device: where the network runs.
-        input_size: override the checkpoint's ``input_size`` (the size the net was trained at).
-        batch_size, amp, channels_last: see :class:`DeepEstimator`.
-
-    Raises:
-        EndomotionError: missing or unreadable file, wrong format, a state dict that does not fit the network
-            (one line naming the first problem).
-    """
-    p = Path(path)
-    sd, meta = read_checkpoint(p)
-    backbone = meta.get("backbone") or _infer_backbone(sd)
-    if backbone not in BACKBONES:
-        raise EndomotionError(f"{p}: unknown backbone {backbone!r} (expected one of {', '.join(BACKBONES)})")
-    model = HomographyNet(backbone)
+def _load_checked(model: HomographyNet, sd: dict[str, Tensor], p: Path) -> None:
+    """Load ``sd`` into ``model`` (cast to its dtypes) after checking keys and shapes (one-line errors)."""
+    backbone = model.backbone_name
     own = model.state_dict()
     missing = sorted(set(own) - set(sd))
     unexpected = sorted(set(sd) - set(own))
@@ -398,12 +445,62 @@ def load_estimator(path: str | os.PathLike, device: str | torch.device = "cpu", 
             got = tuple(sd[k].shape) if isinstance(sd[k], Tensor) else type(sd[k]).__name__
             raise EndomotionError(f"{p}: wrong shape for {k}: {got}, HomographyNet({backbone}) needs {tuple(v.shape)}")
     model.load_state_dict({k: v.to(own[k].dtype) for k, v in sd.items()})
+
+
+def load_weights_into(model: HomographyNet, path: str | os.PathLike) -> dict:
+    """Initialise ``model`` from an estimator checkpoint (fine-tuning); returns the checkpoint's metadata.
+
+    Raises:
+        EndomotionError: unreadable checkpoint, a backbone other than ``model``'s, keys or shapes that differ.
+    """
+    p = Path(path)
+    sd, meta = read_checkpoint(p)
+    backbone = meta.get("backbone") or _infer_backbone(sd)
+    if backbone != model.backbone_name:
+        raise EndomotionError(f"{p}: is a {backbone} estimator, the network to initialise is a {model.backbone_name}")
+    _load_checked(model, sd, p)
+    return meta
+
+
+def load_estimator(path: str | os.PathLike, device: str | torch.device = "cpu", *,
+                   input_size: Size | None = None, batch_size: int = 32, amp: str | None = "default",
+                   channels_last: bool = True, refine: int | None = None) -> DeepEstimator:
+    """Load a :class:`DeepEstimator` from :func:`save_estimator`'s file or a Lightning checkpoint.
+
+    Args:
+        path: checkpoint file.
+        device: where the network runs.
+        input_size: override the checkpoint's ``input_size`` (the size the net was trained at).
+        amp, refine: see :class:`DeepEstimator`; by default the checkpoint's recommended inference settings
+            (``meta["inference"]``: ``{"amp", "refine"}``, chosen on the benchmark when it was shipped), else
+            float32 and one pass.
+        batch_size, channels_last: see :class:`DeepEstimator`.
+
+    Raises:
+        EndomotionError: missing or unreadable file, wrong format, a state dict that does not fit the network
+            (one line naming the first problem).
+    """
+    p = Path(path)
+    sd, meta = read_checkpoint(p)
+    backbone = meta.get("backbone") or _infer_backbone(sd)
+    if backbone not in BACKBONES:
+        raise EndomotionError(f"{p}: unknown backbone {backbone!r} (expected one of {', '.join(BACKBONES)})")
+    model = HomographyNet(backbone)
+    _load_checked(model, sd, p)
     size = input_size or tuple(meta.get("input_size") or WORK_SIZE)
     if len(size) != 2:
         raise EndomotionError(f"{p}: bad input_size {size!r} in checkpoint metadata")
     meta.setdefault("path", str(p))
-    return DeepEstimator(model, input_size=(int(size[0]), int(size[1])), device=device, batch_size=batch_size,
-                         amp=amp, channels_last=channels_last, meta=meta)
+    inference = meta.get("inference") if isinstance(meta.get("inference"), dict) else {}
+    if amp == "default":
+        amp = inference.get("amp")
+    if refine is None:
+        refine = int(inference.get("refine") or 0)
+    try:
+        return DeepEstimator(model, input_size=(int(size[0]), int(size[1])), device=device, batch_size=batch_size,
+                             amp=amp, channels_last=channels_last, refine=refine, meta=meta)
+    except ValueError as e:
+        raise EndomotionError(f"{p}: {e}") from None
 
 
 # ------------------------------------------------------------------------------------------------ authors' model
@@ -452,9 +549,9 @@ class AuthorsTorchScriptEstimator(_NetRunner):
     """
 
     def __init__(self, module: Callable[[Tensor, Tensor], Tensor], *, device: str | torch.device = "cpu",
-                 batch_size: int = 32, name: str = "deep-authors", path: str | None = None):
+                 batch_size: int = 32, name: str = "deep-authors", path: str | None = None, refine: int = 0):
         super().__init__(input_size=AUTHORS_SIZE, device=device, batch_size=batch_size, amp=None,
-                         channels_last=False)
+                         channels_last=False, refine=refine)
         self.module = module
         self.name = name
         self.meta = {"source": "authors-torchscript", "path": path, "input_size": list(AUTHORS_SIZE),
@@ -471,7 +568,7 @@ class AuthorsTorchScriptEstimator(_NetRunner):
 
 
 def load_authors_torchscript(path: str | os.PathLike, device: str | torch.device = "cpu", *,
-                             batch_size: int = 32) -> AuthorsTorchScriptEstimator:
+                             batch_size: int = 32, refine: int = 0) -> AuthorsTorchScriptEstimator:
     """The authors' released estimator ``h_est_48_resnet_34_{cpu,cuda}.pt`` as an Estimator in our convention.
 
     What the authors' code says (RViMLab/endoscopy and RViMLab/MICCAI2023-Camera-Motion-Prediction on GitHub):
@@ -508,4 +605,4 @@ def load_authors_torchscript(path: str | os.PathLike, device: str | torch.device
         first = (str(e).strip().splitlines() or [type(e).__name__])[0]
         raise EndomotionError(f"{p}: not a TorchScript model ({first[:160]})") from None
     module.eval()
-    return AuthorsTorchScriptEstimator(module, device=device, batch_size=batch_size, path=str(p))
+    return AuthorsTorchScriptEstimator(module, device=device, batch_size=batch_size, path=str(p), refine=refine)

@@ -83,11 +83,24 @@ class PairSynthesisConfig:
     vflip: float = 0.5                     # probability of a vertical flip (both frames)
     photometric: PhotometricConfig | None = field(default_factory=PhotometricConfig)  # None: no augmentation
     max_rounds: int = 100                  # rejection-sampling rounds before giving up
+    camera_prior: float = 0.0              # fraction of pairs drawn from the camera-motion prior (0: the paper's)
+    prior_zoom: float = 0.1                # prior: relative scale change, uniform in [-z, z]
+    prior_rotate_deg: float = 5.0          # prior: roll, uniform in [-r, r] degrees
+    prior_jitter: float = 8.0              # prior: independent corner jitter in px at 240x320 (scaled like rho)
 
     def rho_xy(self) -> tuple[float, float]:
         """``rho`` in x and y at ``out_size``."""
         h, w = self.out_size
         return float(self.rho) * w / WORK_SIZE[1], float(self.rho) * h / WORK_SIZE[0]
+
+    def prior(self) -> dict:
+        """Keyword arguments of :func:`sample_quads` for the camera-motion prior (empty when it is off)."""
+        if not self.camera_prior:
+            return {}
+        h, w = self.out_size
+        return {"camera_prior": float(self.camera_prior), "zoom": float(self.prior_zoom),
+                "rotate": math.radians(float(self.prior_rotate_deg)),
+                "jitter_xy": (float(self.prior_jitter) * w / WORK_SIZE[1], float(self.prior_jitter) * h / WORK_SIZE[0])}
 
     def canvas_size(self) -> Size:
         h, w = self.out_size
@@ -110,14 +123,26 @@ def _convex(quad: Tensor) -> Tensor:
 
 def sample_quads(n: int, canvas_size: Size, out_size: Size, rho_xy: tuple[float, float], gen: torch.Generator,
                  *, device: torch.device | str | None = None, max_rounds: int = 100,
-                 candidates: int = 8) -> tuple[Tensor, Tensor]:
+                 candidates: int = 8, camera_prior: float = 0.0, zoom: float = 0.0, rotate: float = 0.0,
+                 jitter_xy: tuple[float, float] = (0.0, 0.0)) -> tuple[Tensor, Tensor]:
     """Random windows and corner perturbations whose quadrilaterals lie inside the canvas.
 
     The window's top-left ``tl`` is uniform over the positions where the window fits the canvas, each corner
-    offset ``delta`` is uniform in ``[-rho_x, rho_x] x [-rho_y, rho_y]``; a draw is accepted if the perturbed
-    corners ``tl + corners + delta`` are a strictly convex quadrilateral inside ``[0, Wc-1] x [0, Hc-1]``
-    (vectorised rejection sampling: ``candidates`` draws per pending pair per round, the first valid one kept),
-    so ``(tl, delta)`` is uniform over the feasible set.
+    offset ``delta`` is uniform in ``[-rho_x, rho_x] x [-rho_y, rho_y]`` (the paper's, after DeTone et al.);
+    a draw is accepted if the perturbed corners ``tl + corners + delta`` are a strictly convex quadrilateral
+    inside ``[0, Wc-1] x [0, Hc-1]`` (vectorised rejection sampling: ``candidates`` draws per pending pair per
+    round, the first valid one kept), so ``(tl, delta)`` is uniform over the feasible set.
+
+    Camera-motion prior (ours; ``camera_prior`` > 0): that fraction of the draws is instead a camera-like motion,
+    ``delta_i = t + zoom_s * r_i + (R(theta) - I) r_i + j_i`` with ``r_i`` the corner relative to the window
+    centre, one translation ``t`` uniform in ``[-rho_x, rho_x] x [-rho_y, rho_y]``, ``zoom_s`` uniform in
+    ``[-zoom, zoom]``, ``theta`` uniform in ``[-rotate, rotate]`` (radians) and independent jitter ``j_i``
+    uniform in ``[-jitter_x, jitter_x] x [-jitter_y, jitter_y]``, subject to the same acceptance test.
+    Independent corner offsets almost never move all four corners the same way (their mean has a standard
+    deviation of ``rho / (2 sqrt 3)``), while a laparoscope's motion between frames is mostly such a coherent
+    pan or zoom; the prior covers it up to ``rho``. Independent offsets are rejected more often, so more than
+    ``camera_prior`` of the accepted draws are camera-like (about 2/3 for 0.5 at ``rho`` = 48 in a 306x408
+    canvas). With ``camera_prior = 0`` no extra random numbers are drawn.
 
     Returns:
         ``tl`` ``(n, 2)`` and ``delta`` ``(n, 4, 2)`` (float64, ``(x, y)`` pixels).
@@ -132,6 +157,7 @@ def sample_quads(n: int, canvas_size: Size, out_size: Size, rho_xy: tuple[float,
         raise ValueError(f"canvas {hc}x{wc} is smaller than the window {h}x{w}")
     corners = image_corners((h, w), dtype=torch.float64, device=device)
     rx, ry = float(rho_xy[0]), float(rho_xy[1])
+    rel = corners - corners.mean(dim=0)                                   # corners about the window centre
     tl = torch.zeros(n, 2, dtype=torch.float64, device=device)
     delta = torch.zeros(n, 4, 2, dtype=torch.float64, device=device)
     pending = torch.arange(n, device=device)
@@ -143,6 +169,9 @@ def sample_quads(n: int, canvas_size: Size, out_size: Size, rho_xy: tuple[float,
                             _uniform((m, candidates), gen, device, 0.0, hc - h)], dim=-1)
         c_d = torch.stack([_uniform((m, candidates, 4), gen, device, -rx, rx),
                            _uniform((m, candidates, 4), gen, device, -ry, ry)], dim=-1)
+        if camera_prior > 0:
+            c_d = torch.where((_uniform((m, candidates), gen, device) < camera_prior)[..., None, None],
+                              _camera_like(m, candidates, rel, (rx, ry), zoom, rotate, jitter_xy, gen, device), c_d)
         quad = c_tl[:, :, None, :] + corners + c_d
         ok = ((quad[..., 0] >= 0) & (quad[..., 0] <= wc - 1) & (quad[..., 1] >= 0) & (quad[..., 1] <= hc - 1)).all(-1)
         ok &= _convex(quad)
@@ -158,6 +187,21 @@ def sample_quads(n: int, canvas_size: Size, out_size: Size, rho_xy: tuple[float,
         raise ValueError(f"no feasible perturbation found for {pending.numel()} pair(s) in {max_rounds} rounds "
                          f"(rho {rho_xy} too large for a {h}x{w} window in a {hc}x{wc} canvas?)")
     return tl, delta
+
+
+def _camera_like(m: int, c: int, rel: Tensor, rho_xy: tuple[float, float], zoom: float, rotate: float,
+                 jitter_xy: tuple[float, float], gen: torch.Generator, device) -> Tensor:
+    """``(m, c, 4, 2)`` corner offsets of camera-like motions (see :func:`sample_quads`)."""
+    t = torch.stack([_uniform((m, c), gen, device, -rho_xy[0], rho_xy[0]),
+                     _uniform((m, c), gen, device, -rho_xy[1], rho_xy[1])], dim=-1)[:, :, None, :]
+    s = _uniform((m, c), gen, device, -zoom, zoom)[..., None, None]
+    th = _uniform((m, c), gen, device, -rotate, rotate)
+    cos, sin = th.cos()[..., None], th.sin()[..., None]
+    x, y = rel[:, 0], rel[:, 1]
+    rot = torch.stack([cos * x - sin * y - x, sin * x + cos * y - y], dim=-1)
+    jit = torch.stack([_uniform((m, c, 4), gen, device, -jitter_xy[0], jitter_xy[0]),
+                       _uniform((m, c, 4), gen, device, -jitter_xy[1], jitter_xy[1])], dim=-1)
+    return t + s * rel + rot + jit
 
 
 def sample_photometric(n: int, cfg: PhotometricConfig, gen: torch.Generator, *,
@@ -290,7 +334,7 @@ def make_batch(frames_a: Tensor, frames_b: Tensor, generator: torch.Generator,
 
     # 2. windows and perturbations
     tl, delta = sample_quads(n, canvas_size, out_size, cfg.rho_xy(), generator, device=device,
-                             max_rounds=cfg.max_rounds)
+                             max_rounds=cfg.max_rounds, **cfg.prior())
     corners = image_corners(out_size, dtype=torch.float64, device=device).expand(n, 4, 2)
     T = torch.eye(3, dtype=torch.float64, device=device).repeat(n, 1, 1)
     T[:, :2, 2] = tl                                                   # window pixel -> canvas pixel

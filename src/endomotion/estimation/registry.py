@@ -28,6 +28,8 @@ def make_estimator(name: str, *, weights: str | Path | None = None, device: str 
             or the authors' TorchScript file (``h_est_48_resnet_34_*.pt``); default the shipped checkpoint.
             ``loftr``: kornia LoFTR weights (required, never downloaded).
         device: ``cpu``, ``cuda``, ``cuda:1``...
+        kw: options of the estimator, e.g. ``amp``/``refine`` for ``deep``
+            (:func:`~endomotion.estimation.deep.load_estimator`).
     """
     if name == "deep":
         from .deep import load_authors_torchscript, load_estimator
@@ -36,7 +38,8 @@ def make_estimator(name: str, *, weights: str | Path | None = None, device: str 
         if not path.is_file():
             raise EndomotionError(f"{path}: no such estimator weights file")
         if _is_torchscript(path):
-            return load_authors_torchscript(path, device=device)
+            kw.pop("amp", None)  # the authors' model runs in float32
+            return load_authors_torchscript(path, device=device, **{k: v for k, v in kw.items() if v is not None})
         return load_estimator(path, device=device, **kw)
     if name in ("sift", "magsac", "orb"):
         if weights:

@@ -34,7 +34,7 @@ from ..config import from_dict, to_dict
 from ..errors import ConfigError, EndomotionError
 from ..geometry import Size, invert_duv, mean_pairwise_distance
 from ..io.store import FrameStore
-from .deep import BACKBONES, CONVENTION, HomographyNet, save_estimator
+from .deep import AMP_CHOICES, BACKBONES, CONVENTION, HomographyNet, load_weights_into, save_estimator
 from .homography_data import (
     PairSampler,
     PairSynthesisConfig,
@@ -62,6 +62,10 @@ class EstimatorTrainConfig:
     input_size: tuple[int, int] = (240, 320)  # (H, W) the network sees; pairs are synthesised at this size
     rho: float = 48.0                         # max corner perturbation in px at 240x320 (scaled with input_size)
     canvas_scale: float = 408 / 320           # frames are resized to input_size * this before cropping (306x408)
+    camera_prior: float = 0.0                 # fraction of pairs with a camera-like motion (ours; 0: the paper's)
+    prior_zoom: float = 0.1                   # camera prior: relative scale change range [-z, z]
+    prior_rotate_deg: float = 5.0             # camera prior: roll range [-r, r] degrees
+    prior_jitter: float = 8.0                 # camera prior: independent corner jitter in px at 240x320
     max_gap: int = 25                         # the two frames of a pair are at most this many frames apart
     batch_size: int = 32                      # pairs per step and device (forward and backward: 2x through the net)
     epochs: int = 50                          # training epochs
@@ -97,6 +101,9 @@ class EstimatorTrainConfig:
     progress_bar: bool = True                 # show Lightning's progress bar
     db_split: str | None = "train"            # without explicit segments: still videos of this DB split (None: all)
     half_export: bool = False                 # store the exported estimator in float16 (half the size)
+    init_weights: str | None = None           # start from this estimator checkpoint (fine-tuning; same backbone)
+    inference_amp: str | None = None          # recommended inference autocast stored in the export (meta "inference")
+    inference_refine: int = 0                 # recommended refinement passes stored in the export (meta "inference")
     out_dir: str = "runs/estimator"           # checkpoints/, logs/ and estimator.pt go here
 
     def __post_init__(self):
@@ -106,6 +113,11 @@ class EstimatorTrainConfig:
             raise ConfigError(f"input_size must be (H, W) with H, W >= 32, got {self.input_size}")
         if self.batch_size < 1 or self.epochs < 1 or self.steps_per_epoch < 1 or self.val_steps < 0:
             raise ConfigError("batch_size, epochs and steps_per_epoch must be >= 1 and val_steps >= 0")
+        if not 0.0 <= self.camera_prior <= 1.0:
+            raise ConfigError(f"camera_prior must be in [0, 1], got {self.camera_prior}")
+        if self.inference_amp not in (None, *AMP_CHOICES) or int(self.inference_refine) < 0:
+            raise ConfigError(f"inference_amp must be one of {', '.join(AMP_CHOICES)} or null and inference_refine "
+                              f">= 0, got {self.inference_amp!r}, {self.inference_refine!r}")
         if self.deterministic not in ("true", "false", "warn"):
             raise ConfigError(f"deterministic must be true, false or warn, got {self.deterministic!r}")
 
@@ -114,7 +126,9 @@ class EstimatorTrainConfig:
         photo = PhotometricConfig(self.brightness, self.contrast, self.saturation, self.hue, self.noise) \
             if self.photometric else None
         return PairSynthesisConfig(out_size=tuple(self.input_size), rho=self.rho, canvas_scale=self.canvas_scale,
-                                   hflip=self.hflip, vflip=self.vflip, photometric=photo)
+                                   hflip=self.hflip, vflip=self.vflip, photometric=photo,
+                                   camera_prior=self.camera_prior, prior_zoom=self.prior_zoom,
+                                   prior_rotate_deg=self.prior_rotate_deg, prior_jitter=self.prior_jitter)
 
 
 def resolve_precision(precision: str, accelerator: str = "auto") -> str:
@@ -173,6 +187,8 @@ class EstimatorModule(L.LightningModule):
         self.cfg = cfg
         self.save_hyperparameters({"config": to_dict(cfg)})
         self.model = HomographyNet(cfg.backbone)
+        if cfg.init_weights:
+            load_weights_into(self.model, cfg.init_weights)
         if cfg.channels_last:
             self.model = self.model.to(memory_format=torch.channels_last)
         self.synth = cfg.synthesis()
@@ -284,6 +300,15 @@ def _segments(db: FrameStore, segments, cfg: EstimatorTrainConfig) -> list[Segme
     return segs
 
 
+def _portable(path: str | os.PathLike) -> str:
+    """``path`` relative to the working directory where it lies below it, else its name (no absolute paths)."""
+    p = Path(path).resolve()
+    try:
+        return p.relative_to(Path.cwd().resolve()).as_posix()
+    except ValueError:
+        return p.name
+
+
 def _summary(segs: list[Segment]) -> dict:
     videos = sorted({v for v, _, _ in segs})
     return {"segments": len(segs), "frames": int(sum(e - s + 1 for _, s, e in segs)), "videos": len(videos),
@@ -361,16 +386,19 @@ def train_estimator(db_path: str | os.PathLike, segments: list[Segment] | str | 
             score = ckpt_cb.best_model_score
             meta = {
                 "backbone": cfg.backbone,
+                "init_weights": _portable(cfg.init_weights) if cfg.init_weights else None,
                 "input_size": list(cfg.input_size),
                 "rho": cfg.rho,
                 "convention": CONVENTION,
-                "trained_on": {"db": str(Path(db.root).resolve()), **_summary(segs),
+                "trained_on": {"db": _portable(db.root), **_summary(segs),
                                "train": _summary(train_segs), "val": _summary(val_segs)},
                 "command": command if command is not None else " ".join(shlex.quote(a) for a in sys.argv),
                 "metrics": {"val_mpd": float(score) if score is not None else None,
                             "epochs": int(trainer.current_epoch), "global_step": int(trainer.global_step),
                             "checkpoint": Path(best).name if best else None},
                 "precision": precision,
+                "inference": {"amp": None if cfg.inference_amp == "none" else cfg.inference_amp,
+                              "refine": int(cfg.inference_refine)},
                 "config": to_dict(cfg),
             }
             save_estimator(path, module.model, meta, half=cfg.half_export)

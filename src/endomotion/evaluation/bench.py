@@ -111,8 +111,14 @@ def _run(est, img_a: torch.Tensor, img_b: torch.Tensor, batch: int):
 
 
 def bench_estimators(db_root: str | Path, estimators: dict[str, object], *, pairs: int = 200, step: int = 5,
-                     seed: int = 0, device: str = "cpu", repeats: int = 1) -> list[BenchRow]:
+                     seed: int = 0, device: str = "cpu", repeats: int = 1, timing_only: frozenset[str] = frozenset(),
+                     timing_pairs: int = 16) -> list[BenchRow]:
     """Benchmark ``estimators`` (name -> Estimator) on a DB with ``truth.parquet``.
+
+    ``timing_only`` names estimators that are timed (and their memory measured) but not scored, on the first
+    ``timing_pairs`` pairs of each subset -- e.g. LoFTR with random weights where no weights are available:
+    its network's cost does not depend on the weights, its matches are meaningless. Their rows carry NaN
+    accuracy and ``extra["timing_only"] = True``.
 
     Raises:
         StoreError: the DB has no ground truth.
@@ -131,7 +137,10 @@ def bench_estimators(db_root: str | Path, estimators: dict[str, object], *, pair
     for name, est in estimators.items():
         is_deep = network_of(est) is not None
         batch = 32 if is_deep else 1
+        timed = name in timing_only
         for subset, sel in subsets.items():
+            if timed:
+                sel = sel[:timing_pairs]
             if sel.size == 0:
                 continue
             a, b = _load(db, truth, sel, step)
@@ -149,7 +158,8 @@ def bench_estimators(db_root: str | Path, estimators: dict[str, object], *, pair
             if torch.cuda.is_available():
                 torch.cuda.synchronize()
             per_pair = (time.perf_counter() - t0) / (repeats * len(sel)) * 1e3
-            err = mean_pairwise_distance(duv[valid], gt[valid]).numpy() if valid.any() else np.array([np.nan])
+            err = mean_pairwise_distance(duv[valid], gt[valid]).numpy() if valid.any() and not timed \
+                else np.array([np.nan])
             seq_ms = float("nan")
             if seq_v is not None:
                 fr = torch.from_numpy(db.read(seq_v, np.arange(15) * step)).permute(0, 3, 1, 2).float().div_(255).to(device)
@@ -161,8 +171,9 @@ def bench_estimators(db_root: str | Path, estimators: dict[str, object], *, pair
             rows.append(BenchRow(
                 name, subset, int(len(sel)), float(np.mean(err)),
                 {f"q{int(q * 100)}": float(np.quantile(err, q)) for q in QUANTILES},
-                float(1 - valid.float().mean()), per_pair, seq_ms, _rss_peak_mb(),
-                torch.cuda.max_memory_allocated() / 2**20 if torch.cuda.is_available() else None))
+                float("nan") if timed else float(1 - valid.float().mean()), per_pair, seq_ms, _rss_peak_mb(),
+                torch.cuda.max_memory_allocated() / 2**20 if torch.cuda.is_available() else None,
+                extra={"timing_only": True} if timed else {}))
     return rows
 
 
@@ -174,9 +185,13 @@ def format_bench(rows: list[BenchRow]) -> str:
     lines = [f"machine: {machine_line()}", "", head, "|" + "---|" * 14]
     for r in rows:
         ratio = base.get(r.subset)
+        if r.extra.get("timing_only"):
+            acc = "not scored (timing only) | – | – | – | – | –"
+        else:
+            acc = (f"{r.mean:.2f} | {r.quantiles['q30']:.2f} | {r.quantiles['q50']:.2f} | {r.quantiles['q70']:.2f} | "
+                   f"{r.quantiles['q90']:.2f} | {100 * r.failure_rate:.1f} %")
         lines.append(
-            f"| {r.estimator} | {r.n} | {r.subset} | {r.mean:.2f} | {r.quantiles['q30']:.2f} | {r.quantiles['q50']:.2f} | "
-            f"{r.quantiles['q70']:.2f} | {r.quantiles['q90']:.2f} | {100 * r.failure_rate:.1f} % | {r.ms_per_pair:.1f} | "
+            f"| {r.estimator} | {r.n} | {r.subset} | {acc} | {r.ms_per_pair:.1f} | "
             f"{(r.ms_per_pair / ratio) if ratio else float('nan'):.2f} | {r.ms_per_sequence:.0f} | {r.peak_rss_mb:.0f} | "
             f"{'-' if r.peak_gpu_mb is None else f'{r.peak_gpu_mb:.0f}'} |")
     return "\n".join(lines)
