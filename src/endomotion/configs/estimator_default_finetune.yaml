@@ -19,3 +19,8 @@ precision: bf16-mixed
 db_split: null       # every video of the DB (validation holds out the end of each segment)
 half_export: true    # fp16 storage: ~22 MB
 seed: 1
+# Recommended inference settings written into the export (chosen on `bench-estimators`, docs/estimator.md):
+# bf16 where the hardware has it (same accuracy, ~1.6x faster on this CPU), one pass (refinement did not help
+# this network: border-repeated warps cost it more than the residual gains).
+inference_amp: auto
+inference_refine: 0

@@ -302,9 +302,9 @@ def _segments(db: FrameStore, segments, cfg: EstimatorTrainConfig) -> list[Segme
 
 def _portable(path: str | os.PathLike) -> str:
     """``path`` relative to the working directory where it lies below it, else its name (no absolute paths)."""
-    p = Path(path).resolve()
+    p = Path(os.path.abspath(path))  # not resolve(): keep the path's own name through symlinks
     try:
-        return p.relative_to(Path.cwd().resolve()).as_posix()
+        return p.relative_to(Path.cwd()).as_posix()
     except ValueError:
         return p.name
 
