@@ -159,12 +159,7 @@ def _deep_options(args) -> dict:
         if args.amp is not None or args.refine is not None:
             raise UsageError("--amp and --refine apply to the deep estimator only")
         return {}
-    out = {}
-    if args.amp is not None:
-        out["amp"] = None if args.amp == "none" else args.amp
-    if args.refine is not None:
-        out["refine"] = args.refine
-    return out
+    return {k: v for k, v in (("amp", args.amp), ("refine", args.refine)) if v is not None}
 
 
 def _device(args) -> str:
@@ -312,9 +307,7 @@ def cmd_bench_estimators(args) -> int:
         if name == "deep":  # one row per --amp x --refine combination
             for amp in args.amp or ["default"]:
                 for refine in args.refine or [None]:
-                    kw = {"refine": refine} if refine is not None else {}
-                    if amp != "default":
-                        kw["amp"] = None if amp == "none" else amp
+                    kw = {k: v for k, v in (("amp", amp), ("refine", refine)) if v not in (None, "default")}
                     e = make_estimator(name, weights=args.weights, device=device, **kw)
                     dtype = {None: "fp32", torch.bfloat16: "bf16", torch.float16: "fp16"}[e.amp_dtype]
                     passes = e.refine + 1

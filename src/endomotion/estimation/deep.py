@@ -23,6 +23,7 @@ Contents:
 
 from __future__ import annotations
 
+import functools
 import os
 import time
 import zipfile
@@ -66,6 +67,7 @@ __all__ = [
     "AUTHORS_SIZE",
     "AMP_CHOICES",
     "cpu_has_native_bf16",
+    "is_torchscript_file",
 ]
 
 BACKBONES = ("resnet18", "resnet34", "resnet50")
@@ -154,6 +156,7 @@ AMP_CHOICES = ("auto", "bf16", "fp16", "none")
 """Values of the estimators' ``amp`` option (``None`` = ``"none"``: float32)."""
 
 
+@functools.cache
 def cpu_has_native_bf16() -> bool:
     """Whether this CPU computes bfloat16 natively (AVX512-BF16 or AMX-BF16; Linux ``/proc/cpuinfo`` flags).
 
@@ -367,7 +370,8 @@ def save_estimator(path: str | os.PathLike, model: HomographyNet, meta: dict | N
     return path
 
 
-def _is_torchscript_file(path: Path) -> bool:
+def is_torchscript_file(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a TorchScript archive (e.g. the authors' estimator) rather than a checkpoint."""
     try:
         with zipfile.ZipFile(path) as z:
             return any(n.endswith("constants.pkl") or "/code/" in n for n in z.namelist())
@@ -397,7 +401,7 @@ def read_checkpoint(path: str | os.PathLike) -> tuple[dict[str, Tensor], dict]:
     p = Path(path)
     if not p.is_file():
         raise EndomotionError(f"{p}: no such estimator checkpoint")
-    if _is_torchscript_file(p):
+    if is_torchscript_file(p):
         raise EndomotionError(f"{p}: is a TorchScript file, not an endomotion estimator checkpoint "
                               "(load it with load_authors_torchscript)")
     try:
@@ -430,6 +434,14 @@ def read_checkpoint(path: str | os.PathLike) -> tuple[dict[str, Tensor], dict]:
     raise EndomotionError(f"{p}: not an endomotion estimator checkpoint (no {CHECKPOINT_FORMAT!r} format key)")
 
 
+def _checkpoint_backbone(sd: dict[str, Tensor], meta: dict, p: Path) -> str:
+    """The backbone named in ``meta``, else inferred from the state dict's keys; one-line error if unknown."""
+    backbone = meta.get("backbone") or _infer_backbone(sd)
+    if backbone not in BACKBONES:
+        raise EndomotionError(f"{p}: unknown backbone {backbone!r} (expected one of {', '.join(BACKBONES)})")
+    return backbone
+
+
 def _load_checked(model: HomographyNet, sd: dict[str, Tensor], p: Path) -> None:
     """Load ``sd`` into ``model`` (cast to its dtypes) after checking keys and shapes (one-line errors)."""
     backbone = model.backbone_name
@@ -455,7 +467,7 @@ def load_weights_into(model: HomographyNet, path: str | os.PathLike) -> dict:
     """
     p = Path(path)
     sd, meta = read_checkpoint(p)
-    backbone = meta.get("backbone") or _infer_backbone(sd)
+    backbone = _checkpoint_backbone(sd, meta, p)
     if backbone != model.backbone_name:
         raise EndomotionError(f"{p}: is a {backbone} estimator, the network to initialise is a {model.backbone_name}")
     _load_checked(model, sd, p)
@@ -482,10 +494,7 @@ def load_estimator(path: str | os.PathLike, device: str | torch.device = "cpu", 
     """
     p = Path(path)
     sd, meta = read_checkpoint(p)
-    backbone = meta.get("backbone") or _infer_backbone(sd)
-    if backbone not in BACKBONES:
-        raise EndomotionError(f"{p}: unknown backbone {backbone!r} (expected one of {', '.join(BACKBONES)})")
-    model = HomographyNet(backbone)
+    model = HomographyNet(_checkpoint_backbone(sd, meta, p))
     _load_checked(model, sd, p)
     size = input_size or tuple(meta.get("input_size") or WORK_SIZE)
     if len(size) != 2:

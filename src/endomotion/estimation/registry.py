@@ -32,12 +32,12 @@ def make_estimator(name: str, *, weights: str | Path | None = None, device: str 
             (:func:`~endomotion.estimation.deep.load_estimator`).
     """
     if name == "deep":
-        from .deep import load_authors_torchscript, load_estimator
+        from .deep import is_torchscript_file, load_authors_torchscript, load_estimator
 
         path = Path(weights) if weights else default_estimator_path()
         if not path.is_file():
             raise EndomotionError(f"{path}: no such estimator weights file")
-        if _is_torchscript(path):
+        if is_torchscript_file(path):
             kw.pop("amp", None)  # the authors' model runs in float32
             return load_authors_torchscript(path, device=device, **{k: v for k, v in kw.items() if v is not None})
         return load_estimator(path, device=device, **kw)
@@ -52,13 +52,3 @@ def make_estimator(name: str, *, weights: str | Path | None = None, device: str 
 
         return LoFTREstimator(weights, device=device, **kw)
     raise UsageError(f"unknown estimator {name!r} (choose from {', '.join(ESTIMATORS)})")
-
-
-def _is_torchscript(path: Path) -> bool:
-    import zipfile
-
-    try:
-        with zipfile.ZipFile(path) as z:
-            return any(n.endswith("constants.pkl") or "/code/" in n for n in z.namelist())
-    except zipfile.BadZipFile:
-        return False

@@ -397,8 +397,7 @@ def train_estimator(db_path: str | os.PathLike, segments: list[Segment] | str | 
                             "epochs": int(trainer.current_epoch), "global_step": int(trainer.global_step),
                             "checkpoint": Path(best).name if best else None},
                 "precision": precision,
-                "inference": {"amp": None if cfg.inference_amp == "none" else cfg.inference_amp,
-                              "refine": int(cfg.inference_refine)},
+                "inference": {"amp": cfg.inference_amp, "refine": int(cfg.inference_refine)},
                 "config": to_dict(cfg),
             }
             save_estimator(path, module.model, meta, half=cfg.half_export)
