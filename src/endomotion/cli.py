@@ -304,14 +304,17 @@ def cmd_bench_estimators(args) -> int:
                 print("note: loftr skipped (give --loftr-weights to include it, or --loftr-random to time it)",
                       file=sys.stderr)
             continue
-        if name == "deep":  # one row per --amp x --refine combination
-            for amp in args.amp or ["default"]:
-                for refine in args.refine or [None]:
-                    kw = {k: v for k, v in (("amp", amp), ("refine", refine)) if v not in (None, "default")}
-                    e = make_estimator(name, weights=args.weights, device=device, **kw)
-                    dtype = {None: "fp32", torch.bfloat16: "bf16", torch.float16: "fp16"}[e.amp_dtype]
-                    passes = e.refine + 1
-                    ests[f"{e.name} ({passes} pass{'es' if passes > 1 else ''}, {dtype})"] = e
+        if name == "deep":  # one row per --weights x --amp x --refine combination
+            many = len(args.weights or []) > 1
+            for weights in args.weights or [None]:
+                for amp in args.amp or ["default"]:
+                    for refine in args.refine or [None]:
+                        kw = {k: v for k, v in (("amp", amp), ("refine", refine)) if v not in (None, "default")}
+                        e = make_estimator(name, weights=weights, device=device, **kw)
+                        dtype = {None: "fp32", torch.bfloat16: "bf16", torch.float16: "fp16"}[e.amp_dtype]
+                        passes = e.refine + 1
+                        label = f"{e.name} {Path(weights).name}" if many else e.name
+                        ests[f"{label} ({passes} pass{'es' if passes > 1 else ''}, {dtype})"] = e
             continue
         w = args.loftr_weights if name == "loftr" else None
         e = make_estimator(name, weights=w, device=device)
@@ -474,7 +477,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--db", type=Path, help="a DB with truth.parquet (default: synthesize a small one)")
     s.add_argument("--estimators", nargs="+", default=["deep", "sift", "magsac", "orb", "loftr"],
                    choices=["deep", "sift", "magsac", "orb", "loftr"])
-    s.add_argument("--weights", help="deep estimator weights (default: shipped)")
+    s.add_argument("--weights", nargs="+", help="deep estimator weights, one set of rows per file (default: shipped)")
     _add_deep_options(s, many=True)
     s.add_argument("--loftr-weights", help="kornia LoFTR weights (LoFTR is skipped without them)")
     s.add_argument("--loftr-random", action="store_true",

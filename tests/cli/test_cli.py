@@ -125,3 +125,15 @@ class TestWork:
         write_video(tmp_path / "flat.mp4", [np.full((120, 160, 3), 128, np.uint8)] * 3)
         r = run("fov", tmp_path / "flat.mp4")
         assert r.returncode == 0 and json.loads(r.stdout) == {"circle": None}
+
+    def test_bench_estimators_one_row_set_per_weights_file(self, tmp_path, tiny_db, capsys):
+        from endomotion.estimation.deep import homography_net18, save_estimator
+
+        for name in ("a.pt", "b.pt"):
+            save_estimator(tmp_path / name, homography_net18(), {"input_size": (60, 80)})
+        assert main(["bench-estimators", "--db", str(tiny_db), "--estimators", "deep", "orb", "--pairs", "4",
+                     "--weights", str(tmp_path / "a.pt"), str(tmp_path / "b.pt"), "--out", str(tmp_path / "o")]) == 0
+        rows = json.loads((tmp_path / "o" / "estimators.json").read_text())
+        names = sorted({r["estimator"] for r in rows})
+        assert len(names) == 3 and any("a.pt" in n for n in names) and any("b.pt" in n for n in names)
+        assert "| orb_ransac |" in capsys.readouterr().out

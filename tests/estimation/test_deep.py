@@ -192,6 +192,9 @@ def test_inference_recommendation_is_validated():
         EstimatorTrainConfig(inference_amp="int8")
     with pytest.raises(ConfigError, match="inference_refine"):
         EstimatorTrainConfig(inference_refine=-1)
+    with pytest.raises(ConfigError, match="camera_shading"):
+        EstimatorTrainConfig(camera_shading=1.5)
+    assert EstimatorTrainConfig(camera_shading=0.7).synthesis().camera_shading == 0.7
 
 
 def test_checkpoint_recommends_inference_settings(tmp_path):

@@ -14,12 +14,14 @@ from endomotion.estimation.homography_data import (
     PairSampler,
     PairSynthesisConfig,
     PhotometricConfig,
+    ShadingConfig,
     StillPairDataset,
     apply_photometric,
     make_batch,
     read_segments_csv,
     sample_photometric,
     sample_quads,
+    sample_shading,
     split_segments,
     still_segments_from_db,
     validate_segments,
@@ -191,6 +193,52 @@ def test_camera_prior_known_answers():
 
 
 # ------------------------------------------------------------------------------------------------ augmentation
+def test_shading_field_known_answers():
+    h, w = 60, 80
+    half_diag = 0.5 * np.hypot(h, w)
+    fixed = ShadingConfig(strength=(0.5, 0.5), power=(2.0, 2.0), radius=(1.0, 1.0), centre=0.0, gradient=0.0)
+    f = sample_shading(3, (h, w), fixed, torch.Generator().manual_seed(0))
+    assert f.shape == (3, 1, h, w) and f.dtype == torch.float32
+    ys, xs = np.mgrid[0:h, 0:w]
+    r = np.hypot(xs - (w - 1) / 2, ys - (h - 1) / 2) / half_diag
+    expect = torch.from_numpy(1.0 - 0.5 * np.clip(r, 0, 1) ** 2).float()
+    assert torch.allclose(f, expect.expand(3, 1, h, w), atol=1e-6)
+    # a pure gradient: 1 + gx x' + gy y', with x', y' from -1 (left/top) to +1 (right/bottom)
+    flat = ShadingConfig(strength=(0.0, 0.0), centre=0.0, gradient=0.2)
+    g = sample_shading(200, (h, w), flat, torch.Generator().manual_seed(1))
+    gx = (g[:, 0, 0, -1] - g[:, 0, 0, 0]) / 2
+    gy = (g[:, 0, -1, 0] - g[:, 0, 0, 0]) / 2
+    assert torch.allclose(g[:, 0, 0, 0], 1 - gx - gy, atol=1e-5)
+    assert gx.abs().max() <= 0.2 + 1e-6 and gx.abs().max() > 0.15 and gy.abs().max() > 0.15
+    # the default ranges: positive, darker at the rim than at the centre
+    d = sample_shading(100, (h, w), ShadingConfig(gradient=0.0), torch.Generator().manual_seed(2))
+    assert (d > 0).all() and (d <= 1).all()
+    assert (d[:, 0, h // 2, w // 2] > d[:, 0, 0, 0]).all()
+
+
+def test_camera_shading_multiplies_both_frames_by_one_field():
+    frames = to_tensor(scene_frames(6))
+    base = PairSynthesisConfig(out_size=(60, 80), photometric=None)
+    a0, b0, d0, p0 = make_batch(frames, frames.flip(0), torch.Generator().manual_seed(5), base, return_params=True)
+    assert p0["shading"] is None
+    # off: the generator is not touched, so the draws are the paper's
+    a1, b1, _ = make_batch(frames, frames.flip(0), torch.Generator().manual_seed(5),
+                           PairSynthesisConfig(out_size=(60, 80), photometric=None, camera_shading=0.0))
+    assert torch.equal(a0, a1) and torch.equal(b0, b1)
+    # on: the same motion, and both frames are the unshaded ones times the same field (camera-fixed)
+    on = PairSynthesisConfig(out_size=(60, 80), photometric=None, camera_shading=1.0)
+    a2, b2, d2, p2 = make_batch(frames, frames.flip(0), torch.Generator().manual_seed(5), on, return_params=True)
+    f = p2["shading"]
+    assert torch.equal(d2, d0) and f.shape == (6, 1, 60, 80) and (f < 0.99).any()
+    assert torch.allclose(a2, (a0 * f).clamp(0, 1), atol=1e-6) and torch.allclose(b2, (b0 * f).clamp(0, 1), atol=1e-6)
+    # a fraction of the pairs
+    many = to_tensor(smooth_frames(2, size=(48, 64))).repeat(200, 1, 1, 1)
+    cfg = PairSynthesisConfig(out_size=(24, 32), rho=4.0, photometric=None, camera_shading=0.3)
+    _, _, _, p = make_batch(many, many, torch.Generator().manual_seed(6), cfg, return_params=True)
+    shaded = (p["shading"] != 1).flatten(1).any(dim=1).float().mean()
+    assert 0.2 < shaded < 0.4
+
+
 def test_photometric_parameters_are_shared_by_both_frames_of_a_pair():
     frames = to_tensor(scene_frames(4))
     photo = PhotometricConfig(brightness=0.2, contrast=0.3, saturation=0.3, hue=0.05, noise=0.0)

@@ -12,7 +12,12 @@ training pair with a known camera motion:
    corners of ``img_b`` lie at the perturbed corners in ``img_a``'s pixel coordinates: the target
    ``duv = perturbed - window corners`` is exactly the motion from ``img_a`` to ``img_b`` in the convention of
    ``docs/conventions.md`` (``warp_to_reference(img_b, duv)`` equals ``img_a`` where only the camera moved);
-4. the same photometric change (brightness, contrast, saturation, hue, noise level) is applied to both.
+4. optionally (``camera_shading``, ours) both are multiplied by the same smooth shading field: a vignette with
+   a random centre, radius, strength and fall-off times a linear illumination gradient. It is fixed to the
+   camera, as the scope's light fall-off and lens vignetting are in real videos, so the network learns that
+   shading which does not move is no evidence against camera motion (without it, a static vignette made the
+   network underestimate pans by 15-25 %, docs/estimator.md);
+5. the same photometric change (brightness, contrast, saturation, hue, noise level) is applied to both.
 
 Generation is batched on the tensors' device (:func:`make_batch`); random numbers come from a caller-owned
 ``torch.Generator``, so a run is reproducible. :class:`StillPairDataset` only reads uint8 frame pairs in
@@ -47,6 +52,8 @@ __all__ = [
     "sample_quads",
     "sample_photometric",
     "apply_photometric",
+    "ShadingConfig",
+    "sample_shading",
     "make_batch",
     "StillPairDataset",
     "PairSampler",
@@ -73,6 +80,23 @@ class PhotometricConfig:
 
 
 @dataclass
+class ShadingConfig:
+    """Ranges of the camera-fixed shading field (one draw per pair, the same field multiplies both frames).
+
+    The field is ``vignette(x, y) * gradient(x, y)`` on the output grid, with
+    ``vignette = 1 - s * clip(r / R, 0, 1) ** p``, ``r`` the distance to a centre shifted from the image centre
+    by up to ``centre`` of the image size, ``R`` the half-diagonal times a factor in ``radius``, and
+    ``gradient = 1 + gx * x' + gy * y'`` with ``x', y'`` in [-1, 1] across the image and ``|gx|, |gy| <= gradient``.
+    """
+
+    strength: tuple[float, float] = (0.1, 0.6)   # s: darkening at r = R
+    power: tuple[float, float] = (1.5, 3.5)      # p: fall-off exponent
+    radius: tuple[float, float] = (0.8, 1.3)     # R / half-diagonal
+    centre: float = 0.1                          # centre shift, fraction of W (x) and H (y)
+    gradient: float = 0.2                        # linear gradient amplitude per axis
+
+
+@dataclass
 class PairSynthesisConfig:
     """How :func:`make_batch` turns frame pairs into training pairs."""
 
@@ -87,6 +111,8 @@ class PairSynthesisConfig:
     prior_zoom: float = 0.1                # prior: relative scale change, uniform in [-z, z]
     prior_rotate_deg: float = 5.0          # prior: roll, uniform in [-r, r] degrees
     prior_jitter: float = 8.0              # prior: independent corner jitter in px at 240x320 (scaled like rho)
+    camera_shading: float = 0.0            # fraction of pairs given a camera-fixed shading field (ours; 0: off)
+    shading: ShadingConfig = field(default_factory=ShadingConfig)
 
     def rho_xy(self) -> tuple[float, float]:
         """``rho`` in x and y at ``out_size``."""
@@ -267,6 +293,28 @@ def apply_photometric(img: Tensor, params: dict[str, Tensor], gen: torch.Generat
     return x.clamp(0, 1)
 
 
+def sample_shading(n: int, out_size: Size, cfg: ShadingConfig, gen: torch.Generator, *,
+                   device: torch.device | str | None = None) -> Tensor:
+    """``n`` camera-fixed shading fields ``(n, 1, H, W)`` float32 in (0, 1.2] (see :class:`ShadingConfig`)."""
+    device = torch.device(device) if device is not None else gen.device
+    h, w = int(out_size[0]), int(out_size[1])
+
+    def u(lo, hi):
+        return _uniform((n, 1, 1), gen, device, lo, hi, dtype=torch.float32)
+
+    s, p, rad = u(*cfg.strength), u(*cfg.power), u(*cfg.radius)
+    cx = (w - 1) / 2 + u(-cfg.centre, cfg.centre) * w
+    cy = (h - 1) / 2 + u(-cfg.centre, cfg.centre) * h
+    gx, gy = u(-cfg.gradient, cfg.gradient), u(-cfg.gradient, cfg.gradient)
+    ys = torch.arange(h, device=device, dtype=torch.float32).view(1, h, 1)
+    xs = torch.arange(w, device=device, dtype=torch.float32).view(1, 1, w)
+    half_diag = 0.5 * math.hypot(h, w)
+    r = torch.sqrt((xs - cx) ** 2 + (ys - cy) ** 2) / (rad * half_diag)
+    vig = 1.0 - s * r.clamp(0, 1) ** p
+    grad = 1.0 + gx * (xs * (2.0 / max(w - 1, 1)) - 1.0) + gy * (ys * (2.0 / max(h - 1, 1)) - 1.0)
+    return (vig * grad).unsqueeze(1)
+
+
 def _to_float(frames: Tensor) -> Tensor:
     if frames.ndim != 4 or frames.shape[1] != 3:
         raise ValueError(f"frames must be (B, 3, H, W), got {tuple(frames.shape)}")
@@ -304,7 +352,7 @@ def make_batch(frames_a: Tensor, frames_b: Tensor, generator: torch.Generator,
         generator: ``torch.Generator`` (on any device) for every random draw.
         config: :class:`PairSynthesisConfig` (default: 240x320, rho 48, flips, photometric augmentation).
         return_params: also return a dict of what was drawn (``tl``, ``delta``, ``hflip``, ``vflip``,
-            ``photometric``).
+            ``photometric``, ``shading``: the ``(B, 1, h, w)`` fields or None).
 
     Returns:
         ``(img_a, img_b, duv)``: ``(B, 3, h, w)`` float in [0, 1] at ``config.out_size`` and ``duv``
@@ -344,8 +392,16 @@ def make_batch(frames_a: Tensor, frames_b: Tensor, generator: torch.Generator,
     both = _sample_on(ab, torch.cat([T, Hb]), out_size)
     img_a, img_b = both[:n], both[n:]
 
-    # 4. photometric augmentation, one draw per pair
-    params = {"tl": tl, "delta": delta, "hflip": hf, "vflip": vf, "photometric": None}
+    # 4. camera-fixed shading (the same field on both frames), on a fraction of the pairs
+    params = {"tl": tl, "delta": delta, "hflip": hf, "vflip": vf, "photometric": None, "shading": None}
+    if cfg.camera_shading > 0:
+        on = _uniform((n,), generator, device, dtype=torch.float32) < cfg.camera_shading
+        field_ = sample_shading(n, out_size, cfg.shading, generator, device=device).to(img_a)
+        field_ = torch.where(on.view(n, 1, 1, 1), field_, torch.ones_like(field_))
+        img_a, img_b = (img_a * field_).clamp(0, 1), (img_b * field_).clamp(0, 1)
+        params["shading"] = field_
+
+    # 5. photometric augmentation, one draw per pair
     if cfg.photometric is not None:
         p = sample_photometric(n, cfg.photometric, generator, device=device)
         both = {k: torch.cat([v, v]) for k, v in p.items()}

@@ -66,6 +66,7 @@ class EstimatorTrainConfig:
     prior_zoom: float = 0.1                   # camera prior: relative scale change range [-z, z]
     prior_rotate_deg: float = 5.0             # camera prior: roll range [-r, r] degrees
     prior_jitter: float = 8.0                 # camera prior: independent corner jitter in px at 240x320
+    camera_shading: float = 0.0               # fraction of pairs with a camera-fixed vignette/gradient (ours)
     max_gap: int = 25                         # the two frames of a pair are at most this many frames apart
     batch_size: int = 32                      # pairs per step and device (forward and backward: 2x through the net)
     epochs: int = 50                          # training epochs
@@ -115,6 +116,8 @@ class EstimatorTrainConfig:
             raise ConfigError("batch_size, epochs and steps_per_epoch must be >= 1 and val_steps >= 0")
         if not 0.0 <= self.camera_prior <= 1.0:
             raise ConfigError(f"camera_prior must be in [0, 1], got {self.camera_prior}")
+        if not 0.0 <= self.camera_shading <= 1.0:
+            raise ConfigError(f"camera_shading must be in [0, 1], got {self.camera_shading}")
         if self.inference_amp not in (None, *AMP_CHOICES) or int(self.inference_refine) < 0:
             raise ConfigError(f"inference_amp must be one of {', '.join(AMP_CHOICES)} or null and inference_refine "
                               f">= 0, got {self.inference_amp!r}, {self.inference_refine!r}")
@@ -128,7 +131,8 @@ class EstimatorTrainConfig:
         return PairSynthesisConfig(out_size=tuple(self.input_size), rho=self.rho, canvas_scale=self.canvas_scale,
                                    hflip=self.hflip, vflip=self.vflip, photometric=photo,
                                    camera_prior=self.camera_prior, prior_zoom=self.prior_zoom,
-                                   prior_rotate_deg=self.prior_rotate_deg, prior_jitter=self.prior_jitter)
+                                   prior_rotate_deg=self.prior_rotate_deg, prior_jitter=self.prior_jitter,
+                                   camera_shading=self.camera_shading)
 
 
 def resolve_precision(precision: str, accelerator: str = "auto") -> str:

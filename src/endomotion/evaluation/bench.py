@@ -4,6 +4,10 @@ On synthetic sequences (camera-assistant policy with moving instruments, and sti
 estimators are compared as in Table 1 of Huber et al. 2022: mean corner error (MPD to the truth) and its
 30/50/70/90 % quantiles, failure rate (pairs an estimator declares invalid), time per pair and per 15-frame
 sequence (14 consecutive pairs), and peak resident memory (and GPU memory where there is one).
+
+Ours, to expose systematic bias that the error quantiles hide: the **motion gain** on pairs whose true motion
+is at least ``GAIN_MIN_NORM`` px (mean corner norm), the least-squares factor between the estimated and the
+true corner offsets (1 = unbiased, 0.8 = motions come out 20 % too small; :func:`motion_gain`).
 """
 
 from __future__ import annotations
@@ -23,9 +27,26 @@ from ..io.motion_table import read_motion_table
 from ..io.store import FrameStore
 from ..utils.machine import machine_line
 
-__all__ = ["BenchRow", "bench_estimators", "format_bench", "make_bench_db"]
+__all__ = ["BenchRow", "bench_estimators", "format_bench", "make_bench_db", "motion_gain"]
 
 QUANTILES = (0.3, 0.5, 0.7, 0.9)
+GAIN_MIN_NORM = 10.0  # px at 240x320: pairs below it are too small for a meaningful gain
+
+
+def motion_gain(duv: torch.Tensor, truth: torch.Tensor, min_norm: float = GAIN_MIN_NORM) -> tuple[float, int]:
+    """Least-squares gain ``g = <duv, truth> / <truth, truth>`` over pairs with ``corner_norm(truth) >= min_norm``.
+
+    Args:
+        duv, truth: ``(B, 4, 2)`` estimated and true motions (valid pairs only).
+    Returns:
+        ``(g, n)``: the gain (NaN if no pair qualifies) and the number of pairs it is computed on.
+    """
+    big = corner_norm(truth) >= min_norm
+    n = int(big.sum())
+    if n == 0:
+        return float("nan"), 0
+    t, d = truth[big].double(), duv[big].double()
+    return float((d * t).sum() / (t * t).sum()), n
 
 
 @dataclass
@@ -40,6 +61,8 @@ class BenchRow:
     ms_per_sequence: float
     peak_rss_mb: float
     peak_gpu_mb: float | None = None
+    gain: float = float("nan")        # motion gain on pairs with true motion >= GAIN_MIN_NORM px
+    gain_pairs: int = 0
     extra: dict = field(default_factory=dict)
 
 
@@ -160,6 +183,7 @@ def bench_estimators(db_root: str | Path, estimators: dict[str, object], *, pair
             per_pair = (time.perf_counter() - t0) / (repeats * len(sel)) * 1e3
             err = mean_pairwise_distance(duv[valid], gt[valid]).numpy() if valid.any() and not timed \
                 else np.array([np.nan])
+            gain, gain_n = motion_gain(duv[valid], gt[valid]) if valid.any() and not timed else (float("nan"), 0)
             seq_ms = float("nan")
             if seq_v is not None:
                 fr = torch.from_numpy(db.read(seq_v, np.arange(15) * step)).permute(0, 3, 1, 2).float().div_(255).to(device)
@@ -173,23 +197,24 @@ def bench_estimators(db_root: str | Path, estimators: dict[str, object], *, pair
                 {f"q{int(q * 100)}": float(np.quantile(err, q)) for q in QUANTILES},
                 float("nan") if timed else float(1 - valid.float().mean()), per_pair, seq_ms, _rss_peak_mb(),
                 torch.cuda.max_memory_allocated() / 2**20 if torch.cuda.is_available() else None,
-                extra={"timing_only": True} if timed else {}))
+                gain, gain_n, extra={"timing_only": True} if timed else {}))
     return rows
 
 
 def format_bench(rows: list[BenchRow]) -> str:
     """Markdown table (one row per estimator and subset), with speed ratios against SIFT+RANSAC."""
     base = {r.subset: r.ms_per_pair for r in rows if r.estimator.startswith("sift_ransac")}
-    head = ("| estimator | pairs | subset | mean px | q30 | q50 | q70 | q90 | failed | ms/pair | x SIFT time | "
-            "ms/15-frame seq | peak RSS MB | peak GPU MB |")
-    lines = [f"machine: {machine_line()}", "", head, "|" + "---|" * 14]
+    head = ("| estimator | pairs | subset | mean px | q30 | q50 | q70 | q90 | failed | "
+            f"gain (pairs >= {GAIN_MIN_NORM:g} px) | ms/pair | x SIFT time | ms/15-frame seq | peak RSS MB | peak GPU MB |")
+    lines = [f"machine: {machine_line()}", "", head, "|" + "---|" * 15]
     for r in rows:
         ratio = base.get(r.subset)
         if r.extra.get("timing_only"):
-            acc = "not scored (timing only) | – | – | – | – | –"
+            acc = "not scored (timing only) | – | – | – | – | – | –"
         else:
+            gain = f"{r.gain:.2f} ({r.gain_pairs})" if r.gain_pairs else "–"
             acc = (f"{r.mean:.2f} | {r.quantiles['q30']:.2f} | {r.quantiles['q50']:.2f} | {r.quantiles['q70']:.2f} | "
-                   f"{r.quantiles['q90']:.2f} | {100 * r.failure_rate:.1f} %")
+                   f"{r.quantiles['q90']:.2f} | {100 * r.failure_rate:.1f} % | {gain}")
         lines.append(
             f"| {r.estimator} | {r.n} | {r.subset} | {acc} | {r.ms_per_pair:.1f} | "
             f"{(r.ms_per_pair / ratio) if ratio else float('nan'):.2f} | {r.ms_per_sequence:.0f} | {r.peak_rss_mb:.0f} | "
