@@ -225,8 +225,9 @@ def cmd_train(args) -> int:
 def cmd_evaluate(args) -> int:
     _quiet_lightning()
     from .evaluation.evaluate import EvaluateConfig, evaluate, format_results, write_figures, write_outputs
+    from .io.motion_table import read_motion_table
 
-    motion = args.motion or _default_motion(args.db)
+    motion = read_motion_table(args.motion or _default_motion(args.db))  # read once: AutoLaparo scoring reuses it
     device = _device(args)
     ev = evaluate(args.db, args.checkpoint, motion=motion,
                   config=EvaluateConfig(split=args.split, target=args.target, inputs=args.inputs, device=device,

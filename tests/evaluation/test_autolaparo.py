@@ -30,22 +30,23 @@ class TestClassify:
         assert LABELS == ("static", "up", "down", "left", "right", "zoom_in", "zoom_out")
 
 
-class TestEvaluate:
-    @pytest.fixture(scope="class")
-    def al_db(self, pred_db, tmp_path_factory):
-        """The synthetic DB relabelled AutoLaparo-style: each clip's label is its true motion at t = 2.4 s."""
-        truth = read_motion_table(pred_db / "truth.parquet")
-        db = FrameStore(pred_db)
-        rows = []
-        for e in db.videos():
-            t = int(round(2.4 * e.fps)) - 2  # the pair (t, t + dn) ends at the preview frame
-            i = truth.lookup(e.id, np.array([t]), 2)[0]
-            rows.append((e.id, int(classify_labels(truth.duv[i : i + 1], sigma=1.0)[0])))
-        pq.write_table(pa.table({"video": [r[0] for r in rows], "clip": [1, 2, 3], "label": [r[1] for r in rows],
-                                 "label_name": [LABELS[r[1]] for r in rows]}), pred_db / "labels.parquet")
-        yield pred_db
-        (pred_db / "labels.parquet").unlink()
+@pytest.fixture(scope="class")
+def al_db(pred_db):
+    """The synthetic DB relabelled AutoLaparo-style: each clip's label is its true motion at t = 2.4 s."""
+    truth = read_motion_table(pred_db / "truth.parquet")
+    db = FrameStore(pred_db)
+    rows = []
+    for e in db.videos():
+        t = int(round(2.4 * e.fps)) - 2  # the pair (t, t + dn) ends at the preview frame
+        i = truth.lookup(e.id, np.array([t]), 2)[0]
+        rows.append((e.id, int(classify_labels(truth.duv[i : i + 1], sigma=1.0)[0])))
+    pq.write_table(pa.table({"video": [r[0] for r in rows], "clip": [1, 2, 3], "label": [r[1] for r in rows],
+                             "label_name": [LABELS[r[1]] for r in rows]}), pred_db / "labels.parquet")
+    yield pred_db
+    (pred_db / "labels.parquet").unlink()
 
+
+class TestEvaluate:
     def test_truth_classifies_perfectly(self, al_db, tmp_path):
         ck = tmp_path / "p.pt"
         save_predictor(ck, MotionPredictor("resnet18", recall=4), {"dn": 2, "input_size": [48, 64], "sigma": 1.0})

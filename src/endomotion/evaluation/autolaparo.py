@@ -100,16 +100,17 @@ def evaluate_autolaparo(db_root: str | Path, checkpoints: list[str | Path], *, m
     hist_t = torch.from_numpy(np.nan_to_num(np.stack(hist)))  # (clips, N - 1, 4, 2)
     preds = {"estimator": torch.from_numpy(np.nan_to_num(np.stack(est))),
              "taylor_o1": taylor(hist_t[:, -3:], 1)[:, 0]}
-    for j, (model, meta) in enumerate(models):
-        name = (names or [])[j] if j < len(names or []) else meta["backbone"]
-        size = tuple(meta.get("input_size", WORK_SIZE))
-        out = []
-        with torch.inference_mode():
-            for c, (v, f) in enumerate(zip(rows["video"], rows["frame"])):
-                s = f - (spec.recall - 1) * spec.dn
-                fr = resize_frames(db.read(v, s + np.arange(spec.recall) * spec.dn), size)
-                x = torch.from_numpy(fr).permute(0, 3, 1, 2)[None].float().div_(255).to(device)
-                out.append(predict(model, x, hist_t[c : c + 1], size)[0, 0].float().cpu())
+    model_names = [(names or [])[j] if j < len(names or []) else meta["backbone"] for j, (_, meta) in enumerate(models)]
+    outs: list[list[torch.Tensor]] = [[] for _ in models]
+    with torch.inference_mode():
+        for c, (v, f) in enumerate(zip(rows["video"], rows["frame"])):   # each clip's frames read once
+            s = f - (spec.recall - 1) * spec.dn
+            raw = db.read(v, s + np.arange(spec.recall) * spec.dn) if models else None
+            for j, (model, meta) in enumerate(models):
+                size = tuple(meta.get("input_size", WORK_SIZE))
+                x = torch.from_numpy(resize_frames(raw, size)).permute(0, 3, 1, 2)[None].float().div_(255).to(device)
+                outs[j].append(predict(model, x, hist_t[c : c + 1], size)[0, 0].float().cpu())
+    for name, out in zip(model_names, outs):
         preds[name] = torch.stack(out)
     true = np.array(rows["label"])
     res = {"clips": {**rows}, "summary": {}, "sigma": sigma, "labels": list(LABELS), "at_seconds": at_seconds}
