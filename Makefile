@@ -26,10 +26,11 @@ test: $(STAMP)
 clean:
 	rm -rf demo-run .pytest_cache build src/*.egg-info
 
-# Reproduce the shipped estimator checkpoint (src/endomotion/weights/estimator_default.pt) on a CPU, in two stages:
+# Reproduce the shipped estimator checkpoint (src/endomotion/weights/estimator_default.pt) on a CPU, in three stages:
 # stage 1 (preset estimator_default: rho = 32 px, float32, 600 steps, ~34 min on 2 cores), stage 2 (preset
-# estimator_default_finetune: rho = 48 px + camera-motion prior, bf16 autocast, 3000 steps, ~67 min on 2 cores with AVX512-BF16).
-# The inference settings it recommends (meta "inference": autocast, refinement passes) are in the stage-2 preset.
+# estimator_default_finetune: rho = 48 px + camera-motion prior, bf16 autocast, 3000 steps, ~67 min on 2 cores with
+# AVX512-BF16), stage 3 (preset estimator_default_shading: + camera-fixed shading, 2400 steps, ~52 min).
+# The inference settings it recommends (meta "inference": autocast, refinement passes) are in the stage-3 preset.
 ESTDIR := runs/estimator_default_data
 estimator: $(STAMP)
 	$(BIN)/endomotion synth $(ESTDIR)/videos --videos 6 --seconds 20 --seed 7000 --size 640x360 --camera still --prefix still
@@ -37,4 +38,5 @@ estimator: $(STAMP)
 	$(BIN)/endomotion prepare $(ESTDIR)/videos --out $(ESTDIR)/db --seed 0
 	$(BIN)/endomotion train-estimator $(ESTDIR)/db --preset estimator_default --out runs/estimator_default
 	$(BIN)/endomotion train-estimator $(ESTDIR)/db --preset estimator_default_finetune --set init_weights=runs/estimator_default/estimator.pt --out runs/estimator_default_ft
-	mkdir -p src/endomotion/weights && cp runs/estimator_default_ft/estimator.pt src/endomotion/weights/estimator_default.pt
+	$(BIN)/endomotion train-estimator $(ESTDIR)/db --preset estimator_default_shading --set init_weights=runs/estimator_default_ft/estimator.pt --out runs/estimator_default_sh
+	mkdir -p src/endomotion/weights && cp runs/estimator_default_sh/estimator.pt src/endomotion/weights/estimator_default.pt

@@ -324,7 +324,8 @@ def cmd_bench_estimators(args) -> int:
         db = args.db
         if db is None:
             with RichProgress() as progress:
-                db = make_bench_db(Path(tmp), seed=args.seed, progress=progress)
+                db = make_bench_db(Path(tmp), videos=args.videos, still_videos=args.still_videos, seed=args.seed,
+                                   progress=progress)
         rows = bench_estimators(db, ests, pairs=args.pairs, seed=args.seed, device=device,
                                 timing_only=frozenset(timing_only))
     table = format_bench(rows)
@@ -484,8 +485,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--loftr-random", action="store_true",
                    help="without --loftr-weights: time LoFTR's network with random weights (speed and memory only, "
                         "not scored; its cost does not depend on the weights)")
-    s.add_argument("--pairs", type=_positive_int, default=200)
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--pairs", type=_positive_int, default=600,
+                   help="moving-camera pairs (and a quarter as many still-camera pairs)")
+    s.add_argument("--videos", type=_positive_int, default=8, help="without --db: policy videos to synthesise")
+    s.add_argument("--still-videos", type=_positive_int, default=2, help="without --db: still-camera videos")
+    s.add_argument("--seed", type=int, default=0, help="seeds the synthetic DB and the choice of pairs")
     s.add_argument("--device")
     s.add_argument("--out", type=Path, help="folder for estimators.md and estimators.json")
     s.set_defaults(func=cmd_bench_estimators)

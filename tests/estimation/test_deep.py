@@ -452,3 +452,32 @@ def test_train_estimator_tiny_run(tmp_path):
     assert ft_meta["rho"] == 24.0 and ft_meta["metrics"]["global_step"] == 3
     with pytest.raises(EndomotionError, match="resnet18 estimator"):
         EstimatorModule(dataclasses.replace(ft, backbone="resnet34"))
+
+
+def test_shipped_estimator_measures_pans_under_a_camera_fixed_vignette():
+    """The shipped weights on procedural tissue: pans of 20 px keep (nearly) their size under a static vignette
+    (the synthetic camera's, darkening 35 % at the rim). Before camera-fixed shading augmentation the vignette cut
+    them by another 11 % (docs/estimator.md)."""
+    from endomotion.data.synth import _procedural_world
+    from endomotion.estimation.registry import make_estimator
+    from endomotion.evaluation.bench import motion_gain
+
+    worlds = np.stack([_procedural_world((300, 400), np.random.default_rng(s), 1.0) for s in range(4)])
+    big = torch.from_numpy(worlds).permute(0, 3, 1, 2).float() / 255
+    yy, xx = torch.meshgrid(torch.arange(240.0) - 119.5, torch.arange(320.0) - 159.5, indexing="ij")
+    vignette = 1 - 0.35 * ((yy**2 + xx**2).sqrt() / 200.0).clamp(0, 1) ** 2.5
+    est = make_estimator("deep")
+    gains = []
+    for shade in (torch.ones(240, 320), vignette):
+        duv, truth = [], []
+        for du, dv in [(20, 0), (-20, 0), (0, 20), (0, -20), (14, 14)]:
+            a = big[:, :, 30:270, 40:360] * shade
+            b = big[:, :, 30 + dv:270 + dv, 40 + du:360 + du] * shade   # b's window: a's shifted by (du, dv)
+            duv.append(est.estimate(a, b).duv)
+            truth.append(torch.tensor([du, dv], dtype=torch.float32).expand(len(a), 4, 2))
+        gain, n = motion_gain(torch.cat(duv), torch.cat(truth))
+        assert n == 20
+        gains.append(gain)
+    plain, shaded = gains
+    # measured: 0.92 and 0.88 (stage 2, before the augmentation: 0.90 and 0.80)
+    assert 0.85 < plain < 1.1 and shaded > 0.84 and shaded / plain > 0.93, gains

@@ -9,7 +9,7 @@ rho: 48.0
 camera_prior: 0.5
 camera_shading: 0.7
 batch_size: 32
-epochs: 8
+epochs: 12
 steps_per_epoch: 300
 val_steps: 10
 lr: 2.0e-4

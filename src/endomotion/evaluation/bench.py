@@ -85,9 +85,13 @@ def _rss_peak_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def make_bench_db(out: Path, *, videos: int = 2, still_videos: int = 1, seconds: float = 8.0, seed: int = 1234,
+def make_bench_db(out: Path, *, videos: int = 8, still_videos: int = 2, seconds: float = 8.0, seed: int = 1234,
                   size: tuple[int, int] = (360, 640), progress=None) -> Path:
-    """Synthesize and prepare a small benchmark DB (policy videos with instruments + still-camera videos)."""
+    """Synthesize and prepare a benchmark DB (policy videos with instruments + still-camera videos).
+
+    Eight policy videos by default: with two, the 90 % quantile on moving-camera pairs was decided by ~20 pairs
+    of a single pan and moved by up to 1.6 px between consecutive training epochs of one network.
+    """
     from ..data.prepare import PrepareConfig, prepare
     from ..data.synth import SynthConfig, synthesize
 
