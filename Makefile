@@ -29,7 +29,7 @@ clean:
 # Reproduce the shipped estimator checkpoint (src/endomotion/weights/estimator_default.pt) on a CPU, in three stages:
 # stage 1 (preset estimator_default: rho = 32 px, float32, 600 steps, ~34 min on 2 cores), stage 2 (preset
 # estimator_default_finetune: rho = 48 px + camera-motion prior, bf16 autocast, 3000 steps, ~67 min on 2 cores with
-# AVX512-BF16), stage 3 (preset estimator_default_shading: + camera-fixed shading, 2400 steps, ~52 min).
+# AVX512-BF16), stage 3 (preset estimator_default_shading: + camera-fixed shading, 3600 steps, ~80 min).
 # The inference settings it recommends (meta "inference": autocast, refinement passes) are in the stage-3 preset.
 ESTDIR := runs/estimator_default_data
 estimator: $(STAMP)
