@@ -28,16 +28,6 @@ def _size(text: str) -> tuple[int, int]:
 AMP_CHOICES = ("auto", "bf16", "fp16", "none")  # = estimation.deep.AMP_CHOICES (not imported: keeps --help fast)
 
 
-def _nonnegative_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return v
-
-
 def _add_deep_options(s, many: bool = False) -> None:
     """``--amp``/``--refine`` of the deep estimator (``many``: several values, one benchmark row each)."""
     n = {"nargs": "+"} if many else {}
@@ -48,24 +38,22 @@ def _add_deep_options(s, many: bool = False) -> None:
                    help="deep: residual refinement passes after the first (default: the checkpoint's recommendation)")
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if v <= 0:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return v
+def _checked(cast, ok, what: str):
+    """An argparse ``type``: ``cast(text)``, rejected with "expected WHAT" unless ``ok(value)``."""
+    def parse(text: str):
+        try:
+            v = cast(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if not ok(v):
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
+        return v
+    return parse
 
 
-def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return v
+_positive_int = _checked(int, lambda v: v > 0, "a positive integer")
+_nonnegative_int = _checked(int, lambda v: v >= 0, "an integer >= 0")
+_positive_float = _checked(float, lambda v: v > 0, "a positive number")
 
 
 # -- commands -----------------------------------------------------------------------------------------
@@ -159,7 +147,12 @@ def _deep_options(args) -> dict:
         if args.amp is not None or args.refine is not None:
             raise UsageError("--amp and --refine apply to the deep estimator only")
         return {}
-    return {k: v for k, v in (("amp", args.amp), ("refine", args.refine)) if v is not None}
+    return _given(amp=args.amp, refine=args.refine)
+
+
+def _given(**options) -> dict:
+    """The options that were given (not None)."""
+    return {k: v for k, v in options.items() if v is not None}
 
 
 def _device(args) -> str:
@@ -280,6 +273,7 @@ def cmd_segments(args) -> int:
 def cmd_bench_estimators(args) -> int:
     _quiet_lightning()
     import dataclasses
+    import itertools
     import tempfile
 
     import torch
@@ -307,15 +301,13 @@ def cmd_bench_estimators(args) -> int:
             continue
         if name == "deep":  # one row per --weights x --amp x --refine combination
             many = len(args.weights or []) > 1
-            for weights in args.weights or [None]:
-                for amp in args.amp or ["default"]:
-                    for refine in args.refine or [None]:
-                        kw = {k: v for k, v in (("amp", amp), ("refine", refine)) if v not in (None, "default")}
-                        e = make_estimator(name, weights=weights, device=device, **kw)
-                        dtype = {None: "fp32", torch.bfloat16: "bf16", torch.float16: "fp16"}[e.amp_dtype]
-                        passes = e.refine + 1
-                        label = f"{e.name} {Path(weights).name}" if many else e.name
-                        ests[f"{label} ({passes} pass{'es' if passes > 1 else ''}, {dtype})"] = e
+            for weights, amp, refine in itertools.product(args.weights or [None], args.amp or [None],
+                                                          args.refine or [None]):
+                e = make_estimator(name, weights=weights, device=device, **_given(amp=amp, refine=refine))
+                dtype = {None: "fp32", torch.bfloat16: "bf16", torch.float16: "fp16"}[e.amp_dtype]
+                passes = e.refine + 1
+                label = f"{e.name} {Path(weights).name}" if many else e.name
+                ests[f"{label} ({passes} pass{'es' if passes > 1 else ''}, {dtype})"] = e
             continue
         w = args.loftr_weights if name == "loftr" else None
         e = make_estimator(name, weights=w, device=device)

@@ -114,19 +114,21 @@ class PairSynthesisConfig:
     camera_shading: float = 0.0            # fraction of pairs given a camera-fixed shading field (ours; 0: off)
     shading: ShadingConfig = field(default_factory=ShadingConfig)
 
+    def _at_out_size(self, px: float) -> tuple[float, float]:
+        """A length in px at 240x320, in x and y at ``out_size``."""
+        h, w = self.out_size
+        return float(px) * w / WORK_SIZE[1], float(px) * h / WORK_SIZE[0]
+
     def rho_xy(self) -> tuple[float, float]:
         """``rho`` in x and y at ``out_size``."""
-        h, w = self.out_size
-        return float(self.rho) * w / WORK_SIZE[1], float(self.rho) * h / WORK_SIZE[0]
+        return self._at_out_size(self.rho)
 
     def prior(self) -> dict:
         """Keyword arguments of :func:`sample_quads` for the camera-motion prior (empty when it is off)."""
         if not self.camera_prior:
             return {}
-        h, w = self.out_size
         return {"camera_prior": float(self.camera_prior), "zoom": float(self.prior_zoom),
-                "rotate": math.radians(float(self.prior_rotate_deg)),
-                "jitter_xy": (float(self.prior_jitter) * w / WORK_SIZE[1], float(self.prior_jitter) * h / WORK_SIZE[0])}
+                "rotate": math.radians(float(self.prior_rotate_deg)), "jitter_xy": self._at_out_size(self.prior_jitter)}
 
     def canvas_size(self) -> Size:
         h, w = self.out_size

@@ -103,9 +103,9 @@ def evaluate_autolaparo(db_root: str | Path, checkpoints: list[str | Path], *, m
     model_names = [(names or [])[j] if j < len(names or []) else meta["backbone"] for j, (_, meta) in enumerate(models)]
     outs: list[list[torch.Tensor]] = [[] for _ in models]
     with torch.inference_mode():
-        for c, (v, f) in enumerate(zip(rows["video"], rows["frame"])):   # each clip's frames read once
+        for c, (v, f) in enumerate(zip(rows["video"], rows["frame"]) if models else ()):  # each clip read once
             s = f - (spec.recall - 1) * spec.dn
-            raw = db.read(v, s + np.arange(spec.recall) * spec.dn) if models else None
+            raw = db.read(v, s + np.arange(spec.recall) * spec.dn)
             for j, (model, meta) in enumerate(models):
                 size = tuple(meta.get("input_size", WORK_SIZE))
                 x = torch.from_numpy(resize_frames(raw, size)).permute(0, 3, 1, 2)[None].float().div_(255).to(device)

@@ -185,9 +185,10 @@ def bench_estimators(db_root: str | Path, estimators: dict[str, object], *, pair
             if torch.cuda.is_available():
                 torch.cuda.synchronize()
             per_pair = (time.perf_counter() - t0) / (repeats * len(sel)) * 1e3
-            err = mean_pairwise_distance(duv[valid], gt[valid]).numpy() if valid.any() and not timed \
-                else np.array([np.nan])
-            gain, gain_n = motion_gain(duv[valid], gt[valid]) if valid.any() and not timed else (float("nan"), 0)
+            err, gain, gain_n = np.array([np.nan]), float("nan"), 0
+            if valid.any() and not timed:
+                err = mean_pairwise_distance(duv[valid], gt[valid]).numpy()
+                gain, gain_n = motion_gain(duv[valid], gt[valid])
             seq_ms = float("nan")
             if seq_v is not None:
                 fr = torch.from_numpy(db.read(seq_v, np.arange(15) * step)).permute(0, 3, 1, 2).float().div_(255).to(device)
