@@ -120,3 +120,45 @@ class TestSamplers:
             make_sampler("anchors", np.zeros(5, bool))
         with pytest.raises(UsageError):
             make_sampler("magic", anchors)
+
+
+class TestResizeConvention:
+    """Predictor inputs are resized with ``cv2.INTER_AREA`` (pixel centres: ``x' = (x + 0.5) W'/W - 0.5``) while
+    motions are rescaled with :func:`~endomotion.geometry.rescale_duv` (corner pixels to corner pixels:
+    ``x' = x (W'-1)/(W-1)``). The two scales differ by under 0.5 % of a motion at the demo's 96x128."""
+
+    @staticmethod
+    def _texture(rng, shape):
+        import cv2
+
+        base = rng.standard_normal((shape[0] // 8, shape[1] // 8)).astype(np.float32)
+        img = cv2.resize(base, (shape[1], shape[0]), interpolation=cv2.INTER_CUBIC)
+        img = (img - img.min()) / (img.max() - img.min()) * 255
+        return np.repeat(img[..., None], 3, axis=2).astype(np.uint8)
+
+    def test_inter_area_follows_pixel_centres_and_rescale_duv_is_within_half_a_percent(self):
+        import cv2
+        import torch
+
+        from endomotion.data.sequences import resize_frames
+        from endomotion.geometry import rescale_duv
+
+        rng = np.random.default_rng(0)
+        canvas = self._texture(rng, (320, 420))
+        dx, dy = 20, 12
+        a = canvas[40:280, 50:370]                       # (240, 320, 3)
+        b = canvas[40 + dy:280 + dy, 50 + dx:370 + dx]   # content moved by (-dx, -dy): frame b's corners lie at +(dx, dy) in a
+        small = resize_frames(np.stack([a, b]), (96, 128))
+        duv = rescale_duv(torch.tensor([[float(dx), float(dy)]]).expand(4, 2), (240, 320), (96, 128))[0]
+        # ECC from rescale_duv's answer: small[0](x) = small[1](x + t) with t = -(motion at 96x128)
+        warp = np.array([[1, 0, -float(duv[0])], [0, 1, -float(duv[1])]], dtype=np.float32)
+        crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 500, 1e-8)
+        _, warp = cv2.findTransformECC(small[0, ..., 0].astype(np.float32), small[1, ..., 0].astype(np.float32), warp,
+                                       cv2.MOTION_TRANSLATION, crit, None, 1)
+        mx, my = -float(warp[0, 2]), -float(warp[1, 2])
+        # INTER_AREA: the measured shift is the pixel-centre scale W'/W of the integer shift
+        assert abs(mx - dx * 128 / 320) < 0.02 and abs(my - dy * 96 / 240) < 0.02
+        # the align-corners rescaling differs from it by less than 0.5 % of the motion
+        assert abs(float(duv[0]) - dx * 128 / 320) < 0.005 * dx
+        assert abs(float(duv[1]) - dy * 96 / 240) < 0.005 * dy
+        assert abs(float(duv[0]) - dx * 128 / 320) > 0.001 * dx   # ... and it is a real, known difference

@@ -144,6 +144,11 @@ def rescale_duv(duv: Tensor, from_size: Size, to_size: Size) -> Tensor:
 
     Returns:
         ``(..., 4, 2)`` at ``to_size``.
+
+    Example:
+        >>> duv = torch.tensor([[31.9, 23.9]]).expand(4, 2)         # at 240x320
+        >>> rescale_duv(duv, (240, 320), (120, 160))[0]              # the same motion at 120x160
+        tensor([15.9000, 11.9000])
     """
     _check_duv(duv)
     sx, sy = _scale_xy(from_size, to_size)

@@ -19,6 +19,12 @@ def mean_pairwise_distance(duv_a: Tensor, duv_b: Tensor) -> Tensor:
 
     Returns:
         ``(...)`` in pixels.
+
+    Example:
+        >>> a = torch.zeros(1, 4, 2)
+        >>> b = torch.tensor([[[3.0, 4.0], [3.0, 4.0], [0.0, 0.0], [0.0, 0.0]]])
+        >>> mean_pairwise_distance(a, b)
+        tensor([2.5000])
     """
     _check_duv(duv_a)
     _check_duv(duv_b)
@@ -26,7 +32,12 @@ def mean_pairwise_distance(duv_a: Tensor, duv_b: Tensor) -> Tensor:
 
 
 def corner_norm(duv: Tensor) -> Tensor:
-    """Mean corner norm ``mean over corners of ||duv||_2``, the size of a motion (``(..., 4, 2)`` -> ``(...)``)."""
+    """Mean corner norm ``mean over corners of ||duv||_2``, the size of a motion (``(..., 4, 2)`` -> ``(...)``).
+
+    Example:
+        >>> corner_norm(torch.tensor([[3.0, 4.0]]).expand(4, 2))   # a pan by (3, 4) px
+        tensor(5.)
+    """
     _check_duv(duv)
     return torch.linalg.vector_norm(duv, dim=-1).mean(dim=-1)
 
@@ -43,6 +54,10 @@ def center_displacement(duv: Tensor, size: Size, *, normalize: bool = False) -> 
 
     Returns:
         ``(..., 2)`` in pixels (or half-extents if ``normalize``).
+
+    Example:
+        >>> center_displacement(torch.tensor([[10.0, -2.0]]).expand(4, 2), (240, 320))   # a pure pan
+        tensor([10., -2.])
     """
     _check_duv(duv)
     lead = duv.shape[:-2]
