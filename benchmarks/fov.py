@@ -3,7 +3,7 @@ on synthetic 1280x720 frames with known circles, on one CPU core (OpenCV with on
 
     python benchmarks/fov.py [--n 50] [--seed 0] [--size 720x1280]
 
-Cases (``endomotion.fov.synthetic``): full circle; circle clipped by the top and bottom frame edges;
+Cases (``endomotion.data.synth.fov``): full circle; circle clipped by the top and bottom frame edges;
 clipped with status boxes and burnt-in white text in the border and a black status box over the image;
 dark (tissue x 0.3) clipped; dark full circle with overlays and text; circle larger than the frame
 (only the corners are black); no circle (texture fills the frame, with and without overlays/text).
@@ -30,8 +30,8 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import md_table  # noqa: E402
 
+from endomotion.data.synth.fov import random_circle, render_fov_frame  # noqa: E402
 from endomotion.fov.detect import FovConfig, detect_circle  # noqa: E402
-from endomotion.fov.synthetic import random_circle, render_fov_frame  # noqa: E402
 from endomotion.utils.machine import cpu_name  # noqa: E402
 
 # name -> (circle kind or None for no circle, render options)

@@ -458,7 +458,7 @@ def test_shipped_estimator_measures_pans_under_a_camera_fixed_vignette():
     """The shipped weights on procedural tissue: pans of 20 px keep (nearly) their size under a static vignette
     (the synthetic camera's, darkening 35 % at the rim). Before camera-fixed shading augmentation the vignette cut
     them by another 11 % (docs/estimator.md)."""
-    from endomotion.data.synth import _procedural_world
+    from endomotion.data.synth.texture import _procedural_world
     from endomotion.estimation.registry import make_estimator
     from endomotion.evaluation.bench import motion_gain
 

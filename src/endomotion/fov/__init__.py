@@ -2,7 +2,6 @@
 
 from .crop import Circle, CropBox, apply_crop, crop_box_for_circle, full_frame_box
 from .detect import FovConfig, VideoFov, combine_fits, detect_circle, detect_video, smooth_fits
-from .synthetic import random_circle, render_fov_frame
 
 __all__ = [
     "Circle",
@@ -16,6 +15,4 @@ __all__ = [
     "detect_circle",
     "detect_video",
     "smooth_fits",
-    "random_circle",
-    "render_fov_frame",
 ]

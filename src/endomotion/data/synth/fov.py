@@ -1,5 +1,8 @@
 """Synthetic laparoscopic frames with a known circular field of view (for tests and benchmarks).
 
+Single still frames with their exact circle, for the field-of-view detection tests and ``benchmarks/fov.py``
+(the videos with camera motion are the rest of this package; the two share no code or random draws).
+
 A frame is tissue-like texture (smooth random shading in pink/red/yellow tones, blobs, vessels and
 specular highlights) inside a circle, and a black border with a little sensor noise (values 0-15)
 outside it. Options add what real recorders burn in: white text and grey/coloured status boxes in the
@@ -14,7 +17,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .crop import Circle
+from ...fov.crop import Circle
 
 __all__ = ["render_fov_frame", "random_circle", "CIRCLE_KINDS"]
 

@@ -1,0 +1,136 @@
+"""Configuration of a synthetic video and its random streams.
+
+:class:`SynthConfig` is everything a video depends on besides its seed (plain types, YAML/JSON round trip);
+:class:`CameraPolicy` parametrises the simulated camera assistant and :class:`ToolMotion` the instruments
+(``docs/synth.md``). :func:`_streams` turns a seed into the five independent generators the simulation,
+the texture and the renderer draw from, so that each part's draws never shift another's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ...config import from_dict, to_dict
+from ...errors import ConfigError
+
+__all__ = ["CameraPolicy", "ToolMotion", "SynthConfig"]
+
+
+@dataclass
+class CameraPolicy:
+    """The simulated camera assistant (``docs/synth.md``). Durations in seconds, distances as fractions of the
+    half-diagonal of the crop region (the 4:3 box that ``prepare`` takes) unless noted."""
+
+    recenter_threshold: float = 0.35  # tip farther than this from the crop centre starts the reaction clock
+    reaction_delay: tuple[float, float] = (0.3, 0.8)  # s the tip must stay off-centre before the camera moves (per event)
+    pan_duration: tuple[float, float] = (0.6, 1.6)  # s of a re-centring move (minimum-jerk); longer pans take longer
+    recenter_residual: float = 0.08  # the tip ends up within this distance of the centre after re-centring
+    min_move: float = 0.04  # a re-centring that would move the tip by less than this is not done
+    zoom_in_after: tuple[float, float] = (1.5, 4.0)  # s of still camera with the active tool working before a zoom-in may come
+    zoom_in_prob: float = 0.5  # probability that such an opportunity is taken (else wait again)
+    zoom_out_distance: float = 0.6  # a re-centring from farther than this may also zoom out ...
+    zoom_out_prob: float = 0.6  # ... with this probability when zoomed in (magnification > 1) ...
+    wide_zoom_out_prob: float = 0.15  # ... and with this one otherwise
+    zoom_factor: tuple[float, float] = (1.15, 1.4)  # magnification change of one zoom step
+    zoom_range: tuple[float, float] = (0.85, 1.7)  # allowed magnification (1 = the start)
+    zoom_duration: tuple[float, float] = (0.8, 1.6)  # s of a zoom-in move
+    roll_prob: float = 0.1  # probability that a move also rolls the camera
+    roll_deg: tuple[float, float] = (2.0, 6.0)  # size of one roll change, degrees
+    roll_max_deg: float = 10.0  # |roll| limit, degrees
+    initial_roll_deg: float = 3.0  # the start roll is drawn in +-this, degrees
+    tilt: float = 0.02  # perspective: relative scale change across the half-width when panned fully sideways (0 = similarity)
+
+
+@dataclass
+class ToolMotion:
+    """How the instruments move (durations in s; distances as for :class:`CameraPolicy`; sizes in frame widths)."""
+
+    work_duration: tuple[float, float] = (1.2, 4.0)  # working phase of the active (dominant-hand) tool
+    assist_work_duration: tuple[float, float] = (5.0, 14.0)  # working phase of the second (assisting) tool
+    relocate_duration: tuple[float, float] = (0.5, 1.3)  # relocation move (minimum-jerk)
+    far_prob: float = 0.75  # probability that a relocation of the active tool goes off-centre
+    assist_far_prob: float = 0.25  # the same for the assisting tool
+    far_distance: tuple[float, float] = (0.45, 0.9)  # distance of an off-centre target from the crop centre
+    near_distance: tuple[float, float] = (0.05, 0.2)  # step of a local relocation
+    switch_prob: float = 0.3  # probability that a far relocation of the assisting tool makes it the active one
+    jitter: float = 0.01  # working jitter amplitude (frame widths)
+    stroke: float = 0.015  # back-and-forth working stroke along the shaft (frame widths)
+    width: float = 0.042  # shaft width at the tip at zoom 1 (frame widths)
+    jaw_rate: tuple[float, float] = (0.15, 0.6)  # jaw open/close cycles per second
+    dark_shaft_prob: float = 0.3  # probability of a black (insulated) shaft with metallic jaws instead of a metallic one
+
+
+_CAMERA_MODES = ("policy", "still")
+
+
+@dataclass
+class SynthConfig:
+    """Everything a synthetic video depends on besides its seed. Plain types only (YAML/JSON friendly)."""
+
+    size: tuple[int, int] = (720, 1280)  # frame (H, W) in pixels
+    fps: float = 25.0  # frame rate
+    seconds: float = 10.0  # duration of a video
+    step: int = 5  # dn of the ground-truth motion table (pairs (t, t+step))
+    camera: str = "policy"  # "policy" (camera assistant) or "still" (camera never moves)
+    n_tools: int | None = None  # instruments 0, 1 or 2; None draws 1 or 2 per video
+    overlay: bool = True  # burnt-in timestamp and a grey box in the black border
+    deformation: bool = True  # breathing-like tissue deformation (object motion)
+    deformation_px: float = 3.0  # peak tissue displacement in px at 1280 width
+    noise: float = 2.0  # gaussian noise sigma in grey levels (0 = off)
+    blur: float = 0.6  # gaussian blur sigma in px at 1280 width (0 = off)
+    vignette: float = 0.35  # relative darkening at the rim of the field of view (0 = off)
+    flicker: float = 0.02  # brightness flicker amplitude (0 = off)
+    texture: list[str] = field(default_factory=list)  # images/videos/.npy to build the world from; [] = procedural
+    world_scale: float = 3.0  # world plane size in frame sizes
+    circle_radius: tuple[float, float] = (0.46, 0.92)  # field-of-view radius range, in frame heights
+    circle_jitter: float = 0.02  # field-of-view centre jitter, in frame widths
+    crf: int = 18  # H.264 quality
+    store_camera: bool = True  # also write {video}.camera.npy
+    policy: CameraPolicy = field(default_factory=CameraPolicy)  # camera assistant parameters
+    tool_motion: ToolMotion = field(default_factory=ToolMotion)  # instrument parameters
+
+    def __post_init__(self) -> None:
+        if isinstance(self.policy, dict):
+            self.policy = from_dict(CameraPolicy, self.policy, where="policy")
+        if isinstance(self.tool_motion, dict):
+            self.tool_motion = from_dict(ToolMotion, self.tool_motion, where="tool_motion")
+        self.size = (int(self.size[0]), int(self.size[1]))
+        self.texture = [str(p) for p in (self.texture or [])]
+        if self.size[0] < 64 or self.size[1] < 64:
+            raise ConfigError(f"synth size must be at least 64x64, got {self.size[1]}x{self.size[0]}")
+        if self.camera not in _CAMERA_MODES:
+            raise ConfigError(f"synth camera must be one of {', '.join(_CAMERA_MODES)}, got {self.camera!r}")
+        if self.n_tools is not None and self.n_tools not in (0, 1, 2):
+            raise ConfigError(f"synth n_tools must be 0, 1, 2 or null, got {self.n_tools!r}")
+        if not self.fps > 0 or not self.seconds > 0:
+            raise ConfigError("synth fps and seconds must be positive")
+        if int(self.step) < 1:
+            raise ConfigError(f"synth step must be >= 1, got {self.step}")
+        if self.world_scale < 2.0:
+            raise ConfigError(f"synth world_scale must be >= 2, got {self.world_scale}")
+        lo, hi = self.policy.zoom_range
+        if not 0.5 <= lo <= 1.0 <= hi <= 3.0:
+            raise ConfigError(f"synth policy.zoom_range must contain 1 within [0.5, 3], got {self.policy.zoom_range}")
+
+    @property
+    def n_frames(self) -> int:
+        return max(1, int(round(self.seconds * self.fps)))
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain nested dict (lists instead of tuples), ``from_dict(to_dict())`` round-trips."""
+        return to_dict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any] | None) -> "SynthConfig":
+        """Build from a plain (YAML/JSON) dict; unknown keys raise :class:`ConfigError`."""
+        return from_dict(cls, d or {}, where="synth")
+
+
+def _streams(seed: int | np.random.SeedSequence) -> list[np.random.Generator]:
+    """The video's five independent generators: ``[layout, camera policy, tools, world texture, rendering]``."""
+    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(int(seed))
+    # 0 layout, 1 camera policy, 2 tools, 3 world texture, 4 rendering
+    return [np.random.default_rng(s) for s in ss.spawn(5)]

@@ -1,0 +1,293 @@
+"""Rendering of a simulated trajectory into frames: the world through the camera, then object motion and optics.
+
+:class:`_Renderer` renders frame ``i`` (uint8 RGB ``(H, W, 3)``) of a :class:`~.policy.Trajectory` from its
+parts, each holding what it drew from the rendering stream at construction (in this order):
+:class:`_Deformation` (breathing-like tissue motion), :class:`_Optics` (blur, vignetting in a circular field of
+view, black border, flicker, noise), one :class:`_ToolPainter` per instrument (its look, and how to draw it)
+and :class:`_Overlay` (burnt-in timestamp and grey box in the border). The world texture comes from
+:mod:`.texture` (the texture stream).
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from ...fov.crop import Circle
+from .camera import _apply
+from .config import SynthConfig, _streams
+from .policy import Trajectory
+from .texture import _make_world
+
+DEFORMATION_GRID = 16  # px between the image points the tissue deformation is evaluated at (then interpolated)
+DEFORMATION_SHARES = (0.6, 0.3, 0.1)  # amplitude shares of the three waves: breathing, slow drift, heartbeat
+NOISE_BANK = 6  # pre-drawn noise images, one picked at random per frame
+JAW_OPENING_DEG = 22.0  # each jaw blade opens by up to this much
+
+
+class _Deformation:
+    """Three standing waves in world coordinates (tissue motion, not camera motion), evaluated on a coarse grid
+    of image points and interpolated to the frame."""
+
+    def __init__(self, config: SynthConfig, rng: np.random.Generator):
+        h, w = config.size
+        self.size, self.fps = (h, w), config.fps
+        g = DEFORMATION_GRID
+        hc, wc = max(2, int(math.ceil(h / g))), max(2, int(math.ceil(w / g)))
+        cx = (np.arange(wc) + 0.5) * w / wc - 0.5
+        cy = (np.arange(hc) + 0.5) * h / hc - 0.5
+        CX, CY = np.meshgrid(cx, cy)
+        self.coarse = np.stack([CX, CY], axis=-1).astype(np.float64)  # (hc, wc, 2) image points
+        amp_total = config.deformation_px * (w / 1280.0)
+        self.d_amp = amp_total * np.array(DEFORMATION_SHARES)
+        self.d_f = np.array([rng.uniform(0.2, 0.3), rng.uniform(0.05, 0.12), rng.uniform(1.0, 1.4)])  # Hz
+        self.d_ph = rng.uniform(0, 2 * math.pi, 3)
+        lam = rng.uniform(0.5, 1.2, 3) * w  # wavelengths, px
+        kang = rng.uniform(0, 2 * math.pi, 3)
+        self.d_k = np.stack([np.cos(kang), np.sin(kang)], axis=1) * (2 * math.pi / lam)[:, None]
+        self.d_psi = rng.uniform(0, 2 * math.pi, 3)
+        pang = rng.uniform(0, 2 * math.pi, 3)
+        self.d_e = np.stack([np.cos(pang), np.sin(pang)], axis=1)  # (3, 2) displacement directions
+
+    def displacement(self, T: np.ndarray, i: int) -> np.ndarray:
+        """float32 ``(H, W, 2)`` displacement in px of the world sampled at each pixel of frame ``i``."""
+        wpts = _apply(T, self.coarse)  # (hc, wc, 2) world points
+        ts = i / self.fps
+        disp = np.zeros(wpts.shape, dtype=np.float64)
+        for k in range(3):
+            amp = self.d_amp[k] * math.sin(2 * math.pi * self.d_f[k] * ts + self.d_ph[k])
+            wave = np.cos(wpts @ self.d_k[k] + self.d_psi[k]) * amp
+            disp += wave[..., None] * self.d_e[k]
+        return cv2.resize(disp.astype(np.float32), (self.size[1], self.size[0]), interpolation=cv2.INTER_LINEAR)
+
+
+class _Optics:
+    """Blur, the circular field of view (anti-aliased) with vignetting, the black border's level, brightness
+    flicker and sensor noise. :meth:`apply` draws which pre-drawn noise image a frame gets."""
+
+    def __init__(self, config: SynthConfig, circle: Circle, X: np.ndarray, Y: np.ndarray, rng: np.random.Generator):
+        h, w = config.size
+        self.cfg, self.rng = config, rng
+        self.u = w / 1280.0
+        c = circle
+        rr = np.sqrt((X - c.center_x) ** 2 + (Y - c.center_y) ** 2)
+        edge = np.clip((c.radius - rr) / max(1.0, 1.5 * self.u) + 0.5, 0.0, 1.0)
+        vig = 1.0 - config.vignette * np.clip(rr / c.radius, 0, 1) ** 2.5
+        self.mask = np.repeat((edge * vig * 255.0 + 0.5).astype(np.uint8)[..., None], 3, axis=2)
+        outside = (1.0 - edge)
+        black = (3.0 + rng.uniform(0, 3.0, (h, w))) * outside
+        self.black = np.repeat(black.astype(np.uint8)[..., None], 3, axis=2)
+        self.noise_bank: list[tuple[np.ndarray, np.ndarray]] = []  # (positive part, negative part) uint8
+        if config.noise > 0:
+            for _ in range(NOISE_BANK):
+                nz = rng.standard_normal((h, w, 3), dtype=np.float32) * config.noise
+                self.noise_bank.append((np.clip(nz, 0, 255).astype(np.uint8), np.clip(-nz, 0, 255).astype(np.uint8)))
+        self.fl_f = rng.uniform(0.3, 2.5, 2)  # flicker frequencies, Hz
+        self.fl_ph = rng.uniform(0, 2 * math.pi, 2)
+
+    def apply(self, img: np.ndarray, i: int) -> np.ndarray:
+        """Frame ``i`` ``(H, W, 3)`` uint8 through the optics (a new array)."""
+        cfg = self.cfg
+        sigma = cfg.blur * self.u
+        if sigma >= 0.3:
+            img = cv2.GaussianBlur(img, (0, 0), sigma)
+        gain = 1.0
+        if cfg.flicker > 0:
+            ts = i / cfg.fps
+            gain += cfg.flicker * (0.6 * math.sin(2 * math.pi * self.fl_f[0] * ts + self.fl_ph[0])
+                                   + 0.4 * math.sin(2 * math.pi * self.fl_f[1] * ts + self.fl_ph[1]))
+        img = cv2.multiply(img, self.mask, scale=gain / 255.0)
+        img = cv2.add(img, self.black)
+        if self.noise_bank:
+            pos, neg = self.noise_bank[int(self.rng.integers(len(self.noise_bank)))]
+            img = cv2.add(img, pos)
+            img = cv2.subtract(img, neg)
+        return img
+
+
+class _ToolPainter:
+    """One instrument's look (metallic or black insulated shaft, jaws, specular stripe) and its drawing: a shaft
+    widening towards the trocar, a joint ring and two jaws, anti-aliased, projected with ``inv(T)``."""
+
+    def __init__(self, config: SynthConfig, width: float, rng: np.random.Generator):
+        self.size = config.size
+        self.width = width  # shaft width at the tip, world px
+        self.dark = rng.random() < config.tool_motion.dark_shaft_prob
+        metal = np.clip(np.array([0.62, 0.64, 0.67]) * (1 + rng.normal(0, 0.05, 3)), 0, 1)
+        self.shaft = np.array([0.10, 0.10, 0.11]) if self.dark else metal  # RGB in [0, 1]
+        self.jaws = metal * 0.9 if self.dark else np.array([0.17, 0.17, 0.18])
+        self.stripe = rng.uniform(-0.45, -0.2)  # specular stripe position across the shaft, in [-1, 1]
+
+    @staticmethod
+    def _poly(img: np.ndarray, Tinv: np.ndarray, pts_world: np.ndarray, color: np.ndarray) -> None:
+        p = _apply(Tinv, pts_world)
+        if not np.all(np.isfinite(p)) or np.abs(p).max() > 1e6:
+            return
+        col = tuple(float(v) for v in np.clip(color * 255.0, 0, 255))
+        cv2.fillConvexPoly(img, (p * 16.0).round().astype(np.int32), col, cv2.LINE_AA, shift=4)
+
+    def draw(self, img: np.ndarray, Tinv: np.ndarray, entry: np.ndarray, tip: np.ndarray, jaw: float) -> None:
+        """Draw into ``img`` (in place) the tool from trocar ``entry`` to ``tip`` (world px), jaws open by ``jaw``."""
+        wd = self.width
+        d = tip - entry
+        d = d / (np.linalg.norm(d) + 1e-9)
+        nrm = np.array([-d[1], d[0]])
+        L_jaw = 1.2 * wd
+        J = tip - d * L_jaw
+        far = J - d * min(np.linalg.norm(J - entry), 2.5 * math.hypot(*self.size))  # long enough to leave the view
+        w_far = 1.5 * wd
+        poly = self._poly
+        shaft = self.shaft
+        # shaft: base quad, then strips with a cylindrical shading profile and a specular stripe
+        poly(img, Tinv, np.array([J + nrm * wd / 2, far + nrm * w_far / 2, far - nrm * w_far / 2, J - nrm * wd / 2]),
+             shaft * 0.5)
+        n_strips = 10
+        edges = np.linspace(-1.0, 1.0, n_strips + 1)
+        for a, b in zip(edges[:-1], edges[1:]):
+            s = 0.5 * (a + b)
+            lum = 0.35 + 0.65 * math.sqrt(max(0.0, 1 - s * s))
+            spec = (0.9 if not self.dark else 0.5) * math.exp(-((s - self.stripe) / 0.13) ** 2)
+            color = np.clip(shaft * lum + spec, 0, 1)
+            poly(img, Tinv, np.array([J + nrm * wd / 2 * a, far + nrm * w_far / 2 * a, far + nrm * w_far / 2 * b,
+                                      J + nrm * wd / 2 * b]), color)
+        # joint ring
+        ring = J - d * 0.3 * wd
+        ring_quad = np.array([J + nrm * wd * 0.5, ring + nrm * wd * 0.5, ring - nrm * wd * 0.5, J - nrm * wd * 0.5])
+        poly(img, Tinv, ring_quad, np.clip(self.jaws * 0.7 + 0.25, 0, 1))
+        # jaws: two blunt tapered blades hinged at J
+        alpha = math.radians(JAW_OPENING_DEG) * jaw
+        for sgn in (-1.0, 1.0):
+            ca, sa = math.cos(sgn * alpha), math.sin(sgn * alpha)
+            dj = np.array([ca * d[0] - sa * d[1], sa * d[0] + ca * d[1]])
+            mj = np.array([-dj[1], dj[0]]) * sgn  # points away from the other blade
+            base = J + nrm * sgn * wd * 0.22
+            tipc = base + dj * L_jaw
+            blade = np.array([base + mj * wd * 0.26, tipc + mj * wd * 0.16, tipc + dj * wd * 0.1 - mj * wd * 0.02,
+                              tipc - mj * wd * 0.2, base - mj * wd * 0.24])
+            poly(img, Tinv, blade, self.jaws)
+            hl = np.array([base + mj * wd * 0.2, tipc + mj * wd * 0.12, tipc + mj * wd * 0.05, base + mj * wd * 0.1])
+            poly(img, Tinv, hl, np.clip(self.jaws * 1.5 + 0.15, 0, 1))
+
+
+class _Overlay:
+    """The burnt-in status overlay: a timestamp and a grey box, each in a frame corner fully outside the circle
+    (left out where no corner is free). Always draws the start time; places the two only with ``overlay``."""
+
+    def __init__(self, config: SynthConfig, circle: Circle, rng: np.random.Generator):
+        self.size, self.circle, self.fps = config.size, circle, config.fps
+        self.u = config.size[1] / 1280.0
+        self.text: tuple[tuple[int, int], float, int] | None = None  # (origin, font scale, thickness)
+        self.box: tuple[int, int, int, int, int] | None = None  # (x0, y0, x1, y1, grey level)
+        self.t0 = int(rng.integers(0, 3 * 3600))  # start time, s
+        if config.overlay:
+            self._place(rng)
+
+    def _outside(self, x0: float, y0: float, x1: float, y1: float) -> bool:
+        c = self.circle
+        qx = min(max(c.center_x, x0), x1)
+        qy = min(max(c.center_y, y0), y1)
+        return math.hypot(qx - c.center_x, qy - c.center_y) > c.radius + 3
+
+    def _corner_rect(self, corner: int, bw: int, bh: int) -> tuple[int, int, int, int]:
+        h, w = self.size
+        m = int(round(12 * self.u)) + 2
+        x0 = m if corner in (0, 3) else w - m - bw
+        y0 = m if corner in (0, 1) else h - m - bh
+        return x0, y0, x0 + bw, y0 + bh
+
+    def _place(self, rng: np.random.Generator) -> None:
+        scale = 0.75 * self.u * 1.0
+        thick = max(1, int(round(2 * self.u)))
+        (tw, th), base = cv2.getTextSize("00:00:00", cv2.FONT_HERSHEY_SIMPLEX, scale, thick)
+        corners = list(rng.permutation(4))
+        for k in corners:
+            x0, y0, x1, y1 = self._corner_rect(int(k), tw, th + base)
+            if self._outside(x0, y0, x1, y1):
+                self.text = ((x0, y1 - base), scale, thick)
+                corners.remove(k)
+                break
+        bw, bh = int(round(70 * self.u)) + 4, int(round(26 * self.u)) + 3
+        for k in corners:
+            x0, y0, x1, y1 = self._corner_rect(int(k), bw, bh)
+            if self._outside(x0, y0, x1, y1):
+                self.box = (x0, y0, x1, y1, int(rng.integers(90, 150)))
+                break
+
+    def draw(self, img: np.ndarray, i: int) -> None:
+        """Draw frame ``i``'s overlay into ``img`` (in place)."""
+        if self.text is not None:
+            org, scale, thick = self.text
+            s = self.t0 + int(i / self.fps)
+            txt = f"{s // 3600:02d}:{s // 60 % 60:02d}:{s % 60:02d}"
+            cv2.putText(img, txt, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (235, 235, 235), thick, cv2.LINE_AA)
+        if self.box is not None:
+            x0, y0, x1, y1, g = self.box
+            cv2.rectangle(img, (x0, y0), (x1 - 1, y1 - 1), (g, g, g), -1)
+
+
+class _Renderer:
+    """Renders frame ``i`` of a trajectory: world through the camera, deformation, tools, optics, overlay.
+
+    Frames must be rendered in order ``0, 1, ...`` to reproduce a video (each frame draws its noise image).
+    ``world`` is the world texture ``(H_w, W_w, 3)`` uint8.
+    """
+
+    def __init__(self, config: SynthConfig, traj: Trajectory, seed: int | np.random.SeedSequence):
+        _, _, _, r_tex, r_ren = _streams(seed)
+        self.cfg = config
+        self.traj = traj
+        h, w = config.size
+        self.size = (h, w)
+        self.world = _make_world(config, traj.world_size, r_tex)
+        xs = np.arange(w, dtype=np.float32)
+        ys = np.arange(h, dtype=np.float32)
+        self.X, self.Y = np.meshgrid(xs, ys)
+        self.mx = np.empty((h, w), dtype=np.float32)
+        self.my = np.empty((h, w), dtype=np.float32)
+        self.tmp = np.empty((h, w), dtype=np.float32)
+        # the rendering stream, drawn in this order
+        self.deformation = _Deformation(config, r_ren)
+        self.optics = _Optics(config, traj.circle, self.X, self.Y, r_ren)
+        self.tools = [_ToolPainter(config, traj.tool_width, r_ren) for _ in range(traj.n_tools)]
+        self.overlay = _Overlay(config, traj.circle, r_ren)
+
+    def _sample_map(self, T: np.ndarray) -> None:
+        """``mx, my`` = world coordinates ``T @ (x, y, 1)`` of every pixel (float32, in place)."""
+        Tf = T.astype(np.float32)
+        mx, my, tmp = self.mx, self.my, self.tmp
+        np.multiply(self.X, Tf[0, 0], out=mx)
+        np.multiply(self.Y, Tf[0, 1], out=tmp)
+        mx += tmp
+        mx += Tf[0, 2]
+        np.multiply(self.X, Tf[1, 0], out=my)
+        np.multiply(self.Y, Tf[1, 1], out=tmp)
+        my += tmp
+        my += Tf[1, 2]
+        if T[2, 0] != 0.0 or T[2, 1] != 0.0 or T[2, 2] != 1.0:
+            np.multiply(self.X, Tf[2, 0], out=tmp)
+            tmp += self.Y * Tf[2, 1]
+            tmp += Tf[2, 2]
+            mx /= tmp
+            my /= tmp
+
+    def render(self, i: int) -> np.ndarray:
+        """Frame ``i``: uint8 RGB ``(H, W, 3)``."""
+        cfg, traj = self.cfg, self.traj
+        T = traj.camera[i]
+        self._sample_map(T)
+        if cfg.deformation and cfg.deformation_px > 0:
+            full = self.deformation.displacement(T, i)
+            self.mx += full[..., 0]
+            self.my += full[..., 1]
+        img = cv2.remap(self.world, self.mx, self.my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
+        if traj.n_tools:
+            Tinv = np.linalg.inv(T)
+            # draw the assisting tool first, the active one on top
+            order = sorted(range(traj.n_tools), key=lambda k: k == traj.active[i])
+            for k in order:
+                self.tools[k].draw(img, Tinv, traj.entries_world[k], traj.tips_world[i, k], float(traj.jaw[i, k]))
+        img = self.optics.apply(img, i)
+        self.overlay.draw(img, i)
+        return img
