@@ -482,7 +482,7 @@ class CameraAssistant:
 
     def _start(self, i: int, kind: str, c1: np.ndarray, z1: float, r1: float, dur_s: float, trigger: int,
                offset: float, tool: int) -> None:
-        d = max(MIN_MOVE_FRAMES, int(round(dur_s * self.scene.fps)))
+        d = max(MIN_MOVE_FRAMES, self.scene.frames(dur_s))
         self.events.append({
             "kind": kind, "tool": int(tool), "trigger": int(trigger), "start": int(i), "end": int(i + d),
             "offset": float(offset), "zoom": [float(self.zoom), float(z1)],
