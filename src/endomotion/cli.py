@@ -217,30 +217,17 @@ def cmd_train(args) -> int:
 
 def cmd_evaluate(args) -> int:
     _quiet_lightning()
-    from .evaluation.evaluate import EvaluateConfig, evaluate, format_results, write_figures, write_outputs
-    from .io.motion_table import read_motion_table
+    from .evaluation.evaluate import EvaluateConfig
+    from .evaluation.run import format_run, run_evaluation
 
-    motion = read_motion_table(args.motion or _default_motion(args.db))  # read once: AutoLaparo scoring reuses it
-    device = _device(args)
-    ev = evaluate(args.db, args.checkpoint, motion=motion,
-                  config=EvaluateConfig(split=args.split, target=args.target, inputs=args.inputs, device=device,
-                                        checkpoint_names=args.names or []))
-    paths = write_outputs(args.out, ev)
-    print(format_results(ev["results"]))
-    if (args.db / "labels.parquet").is_file():
-        from .evaluation.autolaparo import evaluate_autolaparo, format_autolaparo, plot_displacements
-        from .io.atomic import atomic_write_json
-
-        al = evaluate_autolaparo(args.db, args.checkpoint, motion=motion, device=device, names=args.names)
-        atomic_write_json(args.out / "autolaparo.json", {k: v for k, v in al.items() if k != "clips"})
-        plot_displacements(al, args.out / "autolaparo_displacement.png")
-        print("\n" + format_autolaparo(al))
-    write_figures(args.out, ev, args.db)
-    if not args.no_report:
-        from .viz.report import write_report
-        html, _ = write_report(args.out)
-        print(f"\nreport: {html}")
-    print(f"results: {paths['json']}  per sequence: {paths['parquet']}")
+    run = run_evaluation(args.db, args.checkpoint, motion=args.motion or _default_motion(args.db), out=args.out,
+                         config=EvaluateConfig(split=args.split, target=args.target, inputs=args.inputs,
+                                               device=_device(args), checkpoint_names=args.names or []),
+                         report=not args.no_report)
+    print(format_run(run))
+    if run.report is not None:
+        print(f"\nreport: {run.report}")
+    print(f"results: {run.paths['json']}  per sequence: {run.paths['parquet']}")
     return 0
 
 

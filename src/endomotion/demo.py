@@ -8,7 +8,6 @@ reuses what a previous run finished.
 
 from __future__ import annotations
 
-import shutil
 import sys
 import time
 from dataclasses import dataclass
@@ -143,34 +142,22 @@ def _train(out: Path, motion: Path, quick: bool) -> Path:
 
 
 def _evaluate(out: Path, run: Path, motion: Path, synthetic: bool) -> tuple[dict, Path]:
-    from .evaluation.evaluate import EvaluateConfig, evaluate, format_results, write_figures, write_outputs
-    from .viz.plots import plot_training_curves
-    from .viz.report import write_report
+    from .evaluation.evaluate import EvaluateConfig
+    from .evaluation.run import format_run, run_evaluation
 
     ev_dir = out / "evaluation"
     target = "truth" if synthetic and (out / "db" / "truth.parquet").is_file() else "estimator"
     # every method sees what a deployed system measures (the estimator's recall motions); with a synthetic
     # DB they are scored against the true next motion, and also against the estimator (the paper's protocol)
     _say(f"[6/7] evaluating on the test videos against the {target} -> {ev_dir}")
-    ev = evaluate(out / "db", [run / "predictor.pt"], motion=motion,
-                  config=EvaluateConfig(split="test", target=target, inputs="estimator", checkpoint_names=["predictor"]))
-    write_outputs(ev_dir, ev)
-    if target == "truth":
-        paper = evaluate(out / "db", [run / "predictor.pt"], motion=motion,
-                         config=EvaluateConfig(split="test", target="estimator", checkpoint_names=["predictor"]))
-        write_outputs(ev_dir / "vs_estimator", paper)
-        print(format_results(paper["results"]))
-        print()
-    write_figures(ev_dir, ev, out / "db")
-    logs = sorted((run / "logs").glob("version_*/metrics.csv"))
-    if logs:
-        plot_training_curves(logs, ev_dir / "figures" / "training_curves.png")
-    if (out / "motion_stats.png").is_file():  # the report shows every figure of the evaluation folder
-        shutil.copyfile(out / "motion_stats.png", ev_dir / "figures" / "motion_stats.png")
-    _say("[7/7] report")
-    html, _ = write_report(ev_dir, title="endomotion demo")
-    print(format_results(ev["results"]))
-    return ev["results"], html
+    _say(f"[7/7] report -> {ev_dir / 'report.html'}")  # written by the same call, after the figures
+    done = run_evaluation(out / "db", [run / "predictor.pt"], motion=motion, out=ev_dir,
+                          config=EvaluateConfig(split="test", target=target, inputs="estimator",
+                                                checkpoint_names=["predictor"]),
+                          also_vs_estimator=True, training_logs=sorted((run / "logs").glob("version_*/metrics.csv")),
+                          extra_figures=[out / "motion_stats.png"], report_title="endomotion demo")
+    print(format_run(done))
+    return done.evaluation.results, done.report
 
 
 def _stats(out: Path, motion: Path) -> dict:

@@ -10,6 +10,7 @@ training split, stored in its checkpoint, or from this DB's training split).
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,19 +32,43 @@ from ..prediction.data import PairMotions
 from ..prediction.model import predict
 from ..prediction.module import needed_pairs
 from ..prediction.taylor import taylor
+from .results_table import format_results
 
-__all__ = ["EvaluateConfig", "evaluate", "summarize"]
+__all__ = ["EvaluateConfig", "EvaluationResult", "evaluate", "summarize", "format_results", "write_outputs",
+           "write_figures", "TARGETS", "INPUTS"]
+
+TARGETS = ("estimator", "truth")   # what predictions are scored against
+INPUTS = ("target", "estimator")   # where the recall motions of Taylor and history predictors come from
 
 
 @dataclass
 class EvaluateConfig:
     split: str = "test"
-    target: str = "estimator"       # estimator (the offline motion table) | truth (synthetic DBs)
-    inputs: str = "target"          # recall motions for Taylor and history predictors: target | estimator
+    target: str = "estimator"       # one of TARGETS: estimator (the offline motion table) | truth (synthetic DBs)
+    inputs: str = "target"          # one of INPUTS: recall motions for Taylor and history predictors
     batch_size: int = 32
     num_workers: int = 2
     device: str = "cpu"
     checkpoint_names: list[str] = field(default_factory=list)  # names of the predictors (default: backbone)
+
+
+@dataclass
+class EvaluationResult:
+    """What :func:`evaluate` measured, per sequence of the split (``S`` sequences, ``M`` preview pairs)."""
+
+    per_sequence: dict[str, np.ndarray]  # video, frame (last recall frame), anchor, valid and one MPD column per method
+    predictions: dict[str, torch.Tensor]  # method -> (S, M, 4, 2) predicted motions
+    target: torch.Tensor                  # (S, M, 4, 2) the motions they are scored against
+    index: SequenceIndex                  # the sequences (video, start) and their spec
+    results: dict                         # the summary of :func:`summarize` plus ``inputs``: results.json
+
+    @property
+    def methods(self) -> list[str]:
+        return list(self.predictions)
+
+    def to_dict(self) -> dict:
+        """The content of ``results.json`` (a copy)."""
+        return copy.deepcopy(self.results)
 
 
 def _pairs(motions: PairMotions, videos: np.ndarray, frames: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -52,11 +77,11 @@ def _pairs(motions: PairMotions, videos: np.ndarray, frames: np.ndarray, n: int)
 
 
 def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str | Path | MotionTable,
-             config: EvaluateConfig | None = None, progress=None) -> dict:
+             config: EvaluateConfig | None = None, progress=None) -> EvaluationResult:
     """Per-sequence MPD of each predictor and of Taylor O(1)/O(2), and the summary (see :func:`summarize`).
 
     Returns:
-        ``{"per_sequence": {column: array}, "results": results.json dict}``.
+        An :class:`EvaluationResult` (``.to_dict()``: the content of ``results.json``).
 
     Raises:
         StoreError: no videos in the split. UsageError: checkpoints that disagree on N/M/dn.
@@ -88,9 +113,9 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
     elif cfg.target == "estimator":
         target_table = table
     else:
-        raise UsageError(f"target must be estimator or truth, got {cfg.target!r}")
-    if cfg.inputs not in ("target", "estimator"):
-        raise UsageError(f"inputs must be target or estimator, got {cfg.inputs!r}")
+        raise UsageError(f"target must be one of {', '.join(TARGETS)}, got {cfg.target!r}")
+    if cfg.inputs not in INPUTS:
+        raise UsageError(f"inputs must be one of {', '.join(INPUTS)}, got {cfg.inputs!r}")
     for name, t in ((cfg.target, target_table), ("estimator", table)):
         missing = sorted(set(videos) - set(t.videos()))
         if missing:
@@ -135,9 +160,9 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
         cols[name] = mean_pairwise_distance(pred, target).mean(1).numpy()
     per = {"video": index.video.astype(str), "frame": spec.last_recall(index.start).astype(np.int64),
            "anchor": anchors, "valid": ok, **cols}
-    return {"per_sequence": per, "predictions": predictions, "target": target, "index": index,
-            "results": {**summarize(per, list(cols), target=cfg.target, sigma=sigma, split=cfg.split, db=str(db_root)),
-                        "inputs": cfg.inputs if cfg.target == "truth" else "estimator"}}
+    results = {**summarize(per, list(cols), target=cfg.target, sigma=sigma, split=cfg.split, db=str(db_root)),
+               "inputs": cfg.inputs if cfg.target == "truth" else "estimator"}
+    return EvaluationResult(per_sequence=per, predictions=predictions, target=target, index=index, results=results)
 
 
 def summarize(per: dict, methods: list[str], *, target: str, sigma: float, split: str, db: str) -> dict:
@@ -166,41 +191,20 @@ def summarize(per: dict, methods: list[str], *, target: str, sigma: float, split
     return out
 
 
-def format_results(results: dict) -> str:
-    """Markdown table in the shape of the paper's Table 2."""
-    inputs = results.get("inputs", "target")
-    seen = "" if results["target"] == "estimator" else f", recall motions from the {inputs}"
-    lines = [f"MPD in px at 240x320 against the {results['target']} on split {results['split']!r} "
-             f"(sigma {results['sigma']:.2f} px{seen})", "",
-             "| method | anchor MPD (mean ± std) | vs O(1) | all MPD (mean ± std) | vs O(1) |", "|---|---|---|---|---|"]
-    sub = results["subsets"]
-    for m in sub["all"]["methods"]:
-        a, b = sub["anchor"]["methods"].get(m, {}), sub["all"]["methods"][m]
-        fmt = lambda e: f"{e.get('mean', float('nan')):.2f} ± {e.get('std', float('nan')):.2f}"  # noqa: E731
-        pct = lambda e: f"{100 * e.get('vs_taylor_o1', float('nan')):+.1f} %"  # noqa: E731
-        lines.append(f"| {m} | {fmt(a)} | {pct(a)} | {fmt(b)} | {pct(b)} |")
-    lines.append("")
-    lines.append(f"anchor sequences: {sub['anchor']['n']}, all sequences: {sub['all']['n']}")
-    for subset in ("anchor", "all"):
-        for k, w in sub[subset]["wilcoxon"].items():
-            lines.append(f"- Wilcoxon {subset}: {k}: p = {w['p']:.2g}")
-    return "\n".join(lines)
-
-
-def write_outputs(out: str | Path, evaluation: dict) -> dict[str, Path]:
+def write_outputs(out: str | Path, evaluation: EvaluationResult) -> dict[str, Path]:
     """``results.json``, ``results.md`` and ``per_sequence.parquet`` in ``out``, atomically."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    per = evaluation["per_sequence"]
-    atomic_write_json(out / "results.json", evaluation["results"])
-    atomic_write_text(out / "results.md", format_results(evaluation["results"]) + "\n")
+    per = evaluation.per_sequence
+    atomic_write_json(out / "results.json", evaluation.to_dict())
+    atomic_write_text(out / "results.md", format_results(evaluation.results) + "\n")
     cols = {k: pa.array(v) for k, v in per.items()}
     with atomic_path(out / "per_sequence.parquet") as tmp:
         pq.write_table(pa.table(cols), tmp)
     return {"json": out / "results.json", "md": out / "results.md", "parquet": out / "per_sequence.parquet"}
 
 
-def write_figures(out: str | Path, evaluation: dict, db_root: str | Path, *, seconds: int = 4) -> list[Path]:
+def write_figures(out: str | Path, evaluation: EvaluationResult, db_root: str | Path, *, seconds: int = 4) -> list[Path]:
     """Figures of an evaluation in ``out/figures``: MPD bars, and blends of the most-moving anchor sequence
     (the view predicted from the last recall frame, yellow, over the actual next view, blue: the paper's
     Fig. 5) for every method side by side, plus an mp4 of the blends along that video."""
@@ -209,9 +213,9 @@ def write_figures(out: str | Path, evaluation: dict, db_root: str | Path, *, sec
 
     out = Path(out) / "figures"
     out.mkdir(parents=True, exist_ok=True)
-    paths = [plot_results_bars(evaluation["results"], out / "results_bars.png")]
-    per, preds, index = evaluation["per_sequence"], evaluation["predictions"], evaluation["index"]
-    norm = evaluation["target"][:, 0].flatten(1).norm(dim=1).numpy()
+    paths = [plot_results_bars(evaluation.results, out / "results_bars.png")]
+    per, preds, index = evaluation.per_sequence, evaluation.predictions, evaluation.index
+    norm = evaluation.target[:, 0].flatten(1).norm(dim=1).numpy()
     cand = np.flatnonzero(per["anchor"] & per["valid"])
     if cand.size == 0:
         cand = np.flatnonzero(per["valid"])
@@ -225,8 +229,8 @@ def write_figures(out: str | Path, evaluation: dict, db_root: str | Path, *, sec
         v, t = str(per["video"][i]), int(per["frame"][i])
         f = db.read(v, [t, t + dn])
         return side_by_side([prediction_blend(f[0], f[1], preds[m][i, 0]) for m in methods] +
-                            [prediction_blend(f[0], f[1], evaluation["target"][i, 0])],
-                            [*methods, f"target ({evaluation['results']['target']})"])
+                            [prediction_blend(f[0], f[1], evaluation.target[i, 0])],
+                            [*methods, f"target ({evaluation.results['target']})"])
 
     best = int(cand[np.argmax(norm[cand])])
     paths.append(write_blend_png(out / "blend.png", panel(best)))

@@ -12,6 +12,7 @@ import subprocess
 from pathlib import Path
 
 from ..errors import EndomotionError
+from ..evaluation.results_table import results_caption, results_counts, results_table
 from ..io.atomic import atomic_write_text
 from ..utils.machine import machine_line
 
@@ -72,47 +73,6 @@ def _fmt(v, spec: str = ".2f") -> str:
     return format(v, spec)
 
 
-def _pct(v) -> str:
-    if v is None or (isinstance(v, float) and math.isnan(v)):
-        return "–"
-    return f"{100 * v:+.1f} %"
-
-
-def _methods(results: dict) -> list[str]:
-    ms: list[str] = []
-    for s in results.get("subsets", {}).values():
-        for m in s.get("methods", {}):
-            if m not in ms:
-                ms.append(m)
-    return ms
-
-
-def _rows(results: dict) -> tuple[list[str], list[list[str]], list[list[bool]]]:
-    """Header, cells and 'best' flags of the results table (methods x subset statistics)."""
-    subsets = [s for s in ("anchor", "all") if s in results.get("subsets", {})]
-    subsets += [s for s in results.get("subsets", {}) if s not in subsets]
-    header = ["method"]
-    for s in subsets:
-        n = results["subsets"][s].get("n", "?")
-        header += [f"{s} MPD mean ± std (n={n})", f"{s} median", f"{s} vs O(1)"]
-    best = {}
-    for s in subsets:
-        means = [e.get("mean") for e in results["subsets"][s].get("methods", {}).values()]
-        means = [v for v in means if isinstance(v, (int, float)) and v == v]
-        best[s] = min(means) if means else None
-    cells, flags = [], []
-    for m in _methods(results):
-        row, fl = [m], [False]
-        for s in subsets:
-            e = results["subsets"][s].get("methods", {}).get(m, {})
-            mean = e.get("mean")
-            row += [f"{_fmt(mean)} ± {_fmt(e.get('std'))}", _fmt(e.get("median")), _pct(e.get("vs_taylor_o1"))]
-            fl += [best[s] is not None and mean == best[s], False, False]
-        cells.append(row)
-        flags.append(fl)
-    return header, cells, flags
-
-
 def _wilcoxon(results: dict) -> list[tuple[str, str, str, str]]:
     out = []
     for s, e in results.get("subsets", {}).items():
@@ -134,30 +94,16 @@ def _read_results(run_dir: Path) -> dict:
     return results
 
 
-def _html_table(results: dict, table_id: str) -> list[str]:
-    """The results table (best value per column in bold) as HTML lines."""
+def _html_results(results: dict, table_id: str) -> list[str]:
+    """Caption, results table (:mod:`~endomotion.evaluation.results_table`) and sequence counts as HTML lines."""
     e = html.escape
-    header, cells, flags = _rows(results)
-    out = [f'<table id="{e(table_id)}">', "<thead><tr>" + "".join(f"<th>{e(c)}</th>" for c in header) + "</tr></thead>",
-           "<tbody>"]
-    out += ["<tr>" + "".join(f'<td class="best">{e(c)}</td>' if b else f"<td>{e(c)}</td>" for c, b in zip(row, fl))
-            + "</tr>" for row, fl in zip(cells, flags)]
-    return out + ["</tbody>", "</table>"]
+    return [f"<p>{e(results_caption(results))}</p>", *results_table(results).html(table_id),
+            f'<p class="meta">{e(results_counts(results))}</p>']
 
 
-def _md_table(results: dict) -> list[str]:
-    """The results table as Markdown lines."""
-    header, cells, flags = _rows(results)
-    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header),
-            *("| " + " | ".join(f"**{c}**" if b else c for c, b in zip(row, fl)) + " |" for row, fl in zip(cells, flags))]
-
-
-def _caption(results: dict) -> str:
-    seen = ""
-    if results.get("target") == "truth" and results.get("inputs"):
-        seen = f"; recall motions from the {results['inputs']}"
-    return (f"MPD in px at 240x320 against the {results.get('target', '?')} on split "
-            f"{results.get('split', '?')!r} (σ {_fmt(results.get('sigma'))} px{seen})")
+def _md_results(results: dict) -> list[str]:
+    """The same as Markdown lines."""
+    return [results_caption(results), "", *results_table(results).markdown(), "", results_counts(results)]
 
 
 def write_report(run_dir: Path, *, title: str = "endomotion report") -> tuple[Path, Path]:
@@ -184,7 +130,6 @@ def write_report(run_dir: Path, *, title: str = "endomotion report") -> tuple[Pa
     db_name = Path(db).name or db
     created = _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z")
     wil = _wilcoxon(results)
-    caption = _caption(results)
     more = [(d.name, _read_results(d)) for d in sorted(run_dir.iterdir()) if (d / "results.json").is_file()]
     ids = [("database", f"{db_name} ({db})" if db_name != db else db), ("library commit", commit),
            ("library version", str(results.get("library_version", "unknown"))), ("run directory", str(run_dir))]
@@ -194,14 +139,14 @@ def write_report(run_dir: Path, *, title: str = "endomotion report") -> tuple[Pa
                     '<meta name="viewport" content="width=device-width, initial-scale=1">',
                     f"<title>{e(title)}</title>", f"<style>{_CSS}</style>", f"<script>{_SCRIPT}</script>",
                     "</head>", "<body>", f"<h1>{e(title)}</h1>", f'<p class="meta">{e(run_dir.name)} · {e(created)}</p>',
-                    "<h2>Results</h2>", f"<p>{e(caption)}</p>", *_html_table(results, "results-table")]
+                    "<h2>Results</h2>", *_html_results(results, "results-table")]
     if wil:
         h += ["<p>Paired Wilcoxon signed-rank tests:</p>", '<table id="wilcoxon-table">',
               "<thead><tr><th>subset</th><th>pair</th><th>statistic</th><th>p</th></tr></thead>", "<tbody>"]
         h += ["<tr>" + "".join(f"<td>{e(c)}</td>" for c in r) + "</tr>" for r in wil]
         h += ["</tbody>", "</table>"]
     for name, res in more:  # further evaluations of the same run (e.g. against the estimator)
-        h += [f"<h3>{e(name)}</h3>", f"<p>{e(_caption(res))}</p>", *_html_table(res, f"results-table-{name}")]
+        h += [f"<h3>{e(name)}</h3>", *_html_results(res, f"results-table-{name}")]
     h.append("<h2>Figures</h2>")
     if not figures:
         h.append("<p>No figures (PNG files) in the run directory.</p>")
@@ -216,13 +161,12 @@ def write_report(run_dir: Path, *, title: str = "endomotion report") -> tuple[Pa
     h += [f"<tr><th>{e(k)}</th><td>{e(v)}</td></tr>" for k, v in [*ids, ("machine and versions", versions)]]
     h += ["</tbody>", "</table>", "</body>", "</html>", ""]
 
-    md: list[str] = [f"# {title}", "", f"{run_dir.name} · {created}", "", "## Results", "", caption, "",
-                     *_md_table(results)]
+    md: list[str] = [f"# {title}", "", f"{run_dir.name} · {created}", "", "## Results", "", *_md_results(results)]
     if wil:
         md += ["", "Paired Wilcoxon signed-rank tests:", "", "| subset | pair | statistic | p |", "|---|---|---|---|"]
         md += [f"| {' | '.join(r)} |" for r in wil]
     for name, res in more:
-        md += ["", f"### {name}", "", _caption(res), "", *_md_table(res)]
+        md += ["", f"### {name}", "", *_md_results(res)]
     md += ["", "## Figures", ""]
     md += [f"![{p.relative_to(run_dir).as_posix()}]({p.relative_to(run_dir).as_posix()})" for p in figures] or \
           ["No figures (PNG files) in the run directory."]
