@@ -108,14 +108,10 @@ def _print_prepare(rep) -> None:
 
 
 def cmd_info(args) -> int:
-    from .io.store import FrameStore
+    from .io.summary import describe_database
 
-    db = FrameStore(args.db)
-    print(json.dumps({k: v for k, v in db.manifest.items() if k != "videos"}, indent=2))
-    for e in db.videos():
-        c = e.circle
-        circ = f"circle ({c['center_x']:.0f}, {c['center_y']:.0f}) r={c['radius']:.0f}" if c else "no circle"
-        print(f"{e.id:20s} {e.split:5s} {e.frames:7d} frames @ {e.fps:g} fps  {circ}")
+    summary = describe_database(args.db)
+    print(json.dumps(summary.manifest, indent=2) if args.json else summary.format())
     return 0
 
 
@@ -259,59 +255,19 @@ def cmd_segments(args) -> int:
 
 def cmd_bench_estimators(args) -> int:
     _quiet_lightning()
-    import dataclasses
-    import itertools
-    import tempfile
-
-    import torch
-
-    from .estimation.registry import make_estimator
-    from .evaluation.bench import bench_estimators, format_bench, make_bench_db
-    from .io.atomic import atomic_write_json, atomic_write_text
+    from .estimation.registry import build_estimators
+    from .evaluation.bench import run_estimator_bench
     from .utils.progress import RichProgress
 
     device = _device(args)
-    ests = {}
-    timing_only = set()
-    for name in args.estimators:
-        if name == "loftr" and not args.loftr_weights:
-            if args.loftr_random:
-                from .estimation.features import LoFTREstimator
-
-                e = LoFTREstimator(None, device=device, allow_random=True)
-                e.name = "loftr_ransac (random weights)"
-                ests[e.name] = e
-                timing_only.add(e.name)
-            else:
-                print("note: loftr skipped (give --loftr-weights to include it, or --loftr-random to time it)",
-                      file=sys.stderr)
-            continue
-        if name == "deep":  # one row per --weights x --amp x --refine combination
-            many = len(args.weights or []) > 1
-            for weights, amp, refine in itertools.product(args.weights or [None], args.amp or [None],
-                                                          args.refine or [None]):
-                e = make_estimator(name, weights=weights, device=device, **_given(amp=amp, refine=refine))
-                dtype = {None: "fp32", torch.bfloat16: "bf16", torch.float16: "fp16"}[e.amp_dtype]
-                passes = e.refine + 1
-                label = f"{e.name} {Path(weights).name}" if many else e.name
-                ests[f"{label} ({passes} pass{'es' if passes > 1 else ''}, {dtype})"] = e
-            continue
-        w = args.loftr_weights if name == "loftr" else None
-        e = make_estimator(name, weights=w, device=device)
-        ests[e.name] = e
-    with tempfile.TemporaryDirectory() as tmp:
-        db = args.db
-        if db is None:
-            with RichProgress() as progress:
-                db = make_bench_db(Path(tmp), videos=args.videos, still_videos=args.still_videos, seed=args.seed,
-                                   progress=progress)
-        rows = bench_estimators(db, ests, pairs=args.pairs, seed=args.seed, device=device,
-                                timing_only=frozenset(timing_only))
-    table = format_bench(rows)
+    ests = build_estimators(args.estimators, weights=args.weights, amp=args.amp, refine=args.refine,
+                            loftr_weights=args.loftr_weights, loftr_random=args.loftr_random, device=device)
+    for note in ests.notes:
+        print(f"note: {note}", file=sys.stderr)
+    _, table = run_estimator_bench(ests.estimators, db=args.db, timing_only=ests.timing_only, pairs=args.pairs,
+                                   seed=args.seed, device=device, videos=args.videos, still_videos=args.still_videos,
+                                   out=args.out, progress=RichProgress)
     print(table)
-    if args.out:
-        atomic_write_text(args.out / "estimators.md", table + "\n")
-        atomic_write_json(args.out / "estimators.json", [dataclasses.asdict(r) for r in rows])
     return 0
 
 
@@ -386,6 +342,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("info", help="summarise a frame database", formatter_class=fmt)
     s.add_argument("db", type=Path)
+    s.add_argument("--json", action="store_true", help="print the raw manifest.json instead")
     s.set_defaults(func=cmd_info)
 
     s = sub.add_parser("estimate", help="estimate camera motion of every frame pair of a database -> motion table",

@@ -23,7 +23,7 @@ class TestEvaluate:
     def test_outputs(self, pred_db, ckpt, tmp_path):
         ev = evaluate(pred_db, [ckpt], motion=pred_db / "truth.parquet",
                       config=EvaluateConfig(split="train", target="truth", num_workers=0, checkpoint_names=["r18"]))
-        res = ev["results"]
+        res = ev.results
         assert res["target"] == "truth" and set(res["subsets"]) == {"anchor", "all"}
         methods = res["subsets"]["all"]["methods"]
         assert set(methods) == {"taylor_o1", "taylor_o2", "r18"}
@@ -49,9 +49,9 @@ class TestEvaluate:
         ev = evaluate(pred_db, [ck], motion=pred_db / "truth.parquet",
                       config=EvaluateConfig(split="train", target="truth", num_workers=0, batch_size=5,
                                             checkpoint_names=["o0"]))
-        idx, motions = ev["index"], PairMotions(read_motion_table(pred_db / "truth.parquet"), 2)
+        idx, motions = ev.index, PairMotions(read_motion_table(pred_db / "truth.parquet"), 2)
         last = np.stack([motions(str(idx.video[i]), idx.frame_indices(i))[0][2] for i in range(len(idx))])
-        torch.testing.assert_close(ev["predictions"]["o0"][:, 0], torch.from_numpy(np.nan_to_num(last)),
+        torch.testing.assert_close(ev.predictions["o0"][:, 0], torch.from_numpy(np.nan_to_num(last)),
                                    atol=1e-3, rtol=1e-4)
 
     def test_inputs_from_the_estimator(self, pred_db, ckpt):
@@ -65,10 +65,10 @@ class TestEvaluate:
         run = lambda inputs: evaluate(pred_db, [ckpt], motion=half, config=EvaluateConfig(  # noqa: E731
             split="train", target="truth", inputs=inputs, num_workers=0))
         a, b = run("target"), run("estimator")
-        torch.testing.assert_close(b["target"], a["target"])
-        torch.testing.assert_close(b["predictions"]["taylor_o1"], 0.5 * a["predictions"]["taylor_o1"])
-        assert a["results"]["inputs"] == "target" and b["results"]["inputs"] == "estimator"
-        assert "recall motions from the estimator" in format_results(b["results"])
+        torch.testing.assert_close(b.target, a.target)
+        torch.testing.assert_close(b.predictions["taylor_o1"], 0.5 * a.predictions["taylor_o1"])
+        assert a.results["inputs"] == "target" and b.results["inputs"] == "estimator"
+        assert "recall motions from the estimator" in format_results(b.results)
 
     def test_taylor_is_exact_on_constant_velocity(self):
         per = {"valid": np.ones(20, bool), "anchor": np.r_[np.ones(10, bool), np.zeros(10, bool)],

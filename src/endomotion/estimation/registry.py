@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import itertools
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
 from ..errors import EndomotionError, UsageError
 from .base import Estimator
 
-__all__ = ["ESTIMATORS", "make_estimator", "default_estimator_path"]
+__all__ = ["ESTIMATORS", "EstimatorSet", "build_estimators", "make_estimator", "default_estimator_path"]
 
 ESTIMATORS = ("deep", "sift", "magsac", "orb", "loftr")
 DEFAULT_WEIGHTS = "estimator_default.pt"
@@ -52,3 +54,54 @@ def make_estimator(name: str, *, weights: str | Path | None = None, device: str 
 
         return LoFTREstimator(weights, device=device, **kw)
     raise UsageError(f"unknown estimator {name!r} (choose from {', '.join(ESTIMATORS)})")
+
+
+@dataclass
+class EstimatorSet:
+    """Estimators of a benchmark, by row label."""
+
+    estimators: dict[str, Estimator] = field(default_factory=dict)
+    timing_only: frozenset[str] = frozenset()  # labels timed but not scored (LoFTR with random weights)
+    notes: list[str] = field(default_factory=list)  # estimators left out, and why
+
+
+def build_estimators(names: list[str], *, weights: list[str | Path] | None = None, amp: list[str] | None = None,
+                     refine: list[int] | None = None, loftr_weights: str | Path | None = None,
+                     loftr_random: bool = False, device: str = "cpu") -> EstimatorSet:
+    """The rows of ``bench-estimators``: one estimator per name, and for ``deep`` one per combination of
+    ``weights`` x ``amp`` x ``refine`` (``None``: the checkpoint's recommendation), labelled
+    ``"deep-resnet34 (2 passes, bf16)"`` (the weights' file name after the estimator's when there are several).
+
+    ``loftr`` needs ``loftr_weights``; without them it is left out (a note says so), or with ``loftr_random``
+    timed with random weights (its cost does not depend on them) and not scored.
+    """
+    import torch
+
+    out = EstimatorSet()
+    timing_only = set()
+    for name in names:
+        if name == "loftr" and not loftr_weights:
+            if loftr_random:
+                from .features import LoFTREstimator
+
+                e = LoFTREstimator(None, device=device, allow_random=True)
+                e.name = "loftr_ransac (random weights)"
+                out.estimators[e.name] = e
+                timing_only.add(e.name)
+            else:
+                out.notes.append("loftr skipped (give --loftr-weights to include it, or --loftr-random to time it)")
+            continue
+        if name == "deep":
+            many = len(weights or []) > 1
+            for w, a, r in itertools.product(weights or [None], amp or [None], refine or [None]):
+                e = make_estimator(name, weights=w, device=device,
+                                   **{k: v for k, v in (("amp", a), ("refine", r)) if v is not None})
+                dtype = {None: "fp32", torch.bfloat16: "bf16", torch.float16: "fp16"}[e.amp_dtype]
+                passes = e.refine + 1
+                label = f"{e.name} {Path(w).name}" if many else e.name
+                out.estimators[f"{label} ({passes} pass{'es' if passes > 1 else ''}, {dtype})"] = e
+            continue
+        e = make_estimator(name, weights=loftr_weights if name == "loftr" else None, device=device)
+        out.estimators[e.name] = e
+    out.timing_only = frozenset(timing_only)
+    return out

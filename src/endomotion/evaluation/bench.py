@@ -27,7 +27,7 @@ from ..io.motion_table import read_motion_table
 from ..io.store import FrameStore
 from ..utils.machine import machine_line
 
-__all__ = ["BenchRow", "bench_estimators", "format_bench", "make_bench_db", "motion_gain"]
+__all__ = ["BenchRow", "bench_estimators", "format_bench", "make_bench_db", "motion_gain", "run_estimator_bench"]
 
 QUANTILES = (0.3, 0.5, 0.7, 0.9)
 GAIN_MIN_NORM = 10.0  # px at 240x320: pairs below it are too small for a meaningful gain
@@ -225,3 +225,35 @@ def format_bench(rows: list[BenchRow]) -> str:
             f"{(r.ms_per_pair / ratio) if ratio else float('nan'):.2f} | {r.ms_per_sequence:.0f} | {r.peak_rss_mb:.0f} | "
             f"{'-' if r.peak_gpu_mb is None else f'{r.peak_gpu_mb:.0f}'} |")
     return "\n".join(lines)
+
+
+def run_estimator_bench(estimators: dict[str, object], *, db: str | Path | None = None, timing_only=frozenset(),
+                        pairs: int = 600, seed: int = 0, device: str = "cpu", videos: int = 8, still_videos: int = 2,
+                        out: str | Path | None = None, progress=None) -> tuple[list[BenchRow], str]:
+    """``bench-estimators``: :func:`bench_estimators` on ``db`` (default: a :func:`make_bench_db` of ``videos``
+    policy and ``still_videos`` still-camera videos in a temporary folder, deleted afterwards), and with ``out``
+    ``out/estimators.md`` (the table) and ``out/estimators.json`` (the rows).
+
+    Args:
+        progress: a factory of the :class:`~endomotion.utils.progress.Progress` shown while the DB is written
+            (closed before the timing starts).
+
+    Returns:
+        ``(rows, table)``: the rows and their Markdown table (:func:`format_bench`).
+    """
+    import dataclasses
+    import tempfile
+
+    from ..io.atomic import atomic_write_json, atomic_write_text
+    from ..utils.progress import Progress
+
+    with tempfile.TemporaryDirectory() as tmp:
+        if db is None:
+            with (progress or Progress)() as p:
+                db = make_bench_db(Path(tmp), videos=videos, still_videos=still_videos, seed=seed, progress=p)
+        rows = bench_estimators(db, estimators, pairs=pairs, seed=seed, device=device, timing_only=frozenset(timing_only))
+    table = format_bench(rows)
+    if out is not None:
+        atomic_write_text(Path(out) / "estimators.md", table + "\n")
+        atomic_write_json(Path(out) / "estimators.json", [dataclasses.asdict(r) for r in rows])
+    return rows, table
