@@ -6,8 +6,11 @@ Exit codes: 0 success, 1 failed work, 2 usage error, 130 interrupted. ``--debug`
 from __future__ import annotations
 
 import argparse
+import functools
+import importlib
 import json
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 from . import __version__
@@ -25,13 +28,50 @@ def _size(text: str) -> tuple[int, int]:
     return h, w
 
 
-AMP_CHOICES = ("auto", "bf16", "fp16", "none")  # = estimation.deep.AMP_CHOICES (not imported: keeps --help fast)
+class _Choices(Sequence):
+    """A choice list imported from the library module that defines it, when argparse first looks at it: building
+    the parser imports nothing (``estimation.deep`` pulls in torch, seconds on a small machine), and only the
+    ``--help`` or the parsing of a command that offers the choice pays for the import."""
+
+    def __init__(self, module: str, name: str):
+        self.module, self.name = module, name
+
+    @functools.cached_property
+    def values(self) -> tuple:
+        return tuple(getattr(importlib.import_module(self.module, __package__), self.name))  # a dict: its keys
+
+    def __getitem__(self, i):
+        return self.values[i]
+
+    def __len__(self) -> int:
+        return len(self.values)
+
+    def __repr__(self) -> str:  # as --help shows a default
+        return repr(list(self.values))
+
+
+def _add_choice(parser, *flags: str, choices: _Choices, **kw) -> argparse.Action:
+    """``parser.add_argument(*flags, choices=choices, **kw)``, with the choices set after the action is made
+    (``add_argument`` formats the metavar to check it, which would import the choices' module)."""
+    action = parser.add_argument(*flags, **kw)
+    action.choices = choices
+    return action
+
+
+AMP_CHOICES = _Choices(".estimation.deep", "AMP_CHOICES")
+ESTIMATORS = _Choices(".estimation.registry", "ESTIMATORS")
+SPLITS = _Choices(".data.splits", "SPLITS")
+DATASETS = _Choices(".data.datasets", "DATASETS")
+CROP_MODES = _Choices(".data.prepare", "CROP_MODES")
+CAMERA_MODES = _Choices(".data.synth", "_CAMERA_MODES")
+EVALUATION_TARGETS = _Choices(".evaluation.evaluate", "TARGETS")
+EVALUATION_INPUTS = _Choices(".evaluation.evaluate", "INPUTS")
 
 
 def _add_deep_options(s, many: bool = False) -> None:
     """``--amp``/``--refine`` of the deep estimator (``many``: several values, one benchmark row each)."""
     n = {"nargs": "+"} if many else {}
-    s.add_argument("--amp", choices=AMP_CHOICES, **n,
+    _add_choice(s, "--amp", choices=AMP_CHOICES, **n,
                    help="deep: autocast dtype (auto: bf16 on CUDA with bf16 and on CPUs with native bf16; "
                         "default: the checkpoint's recommendation)")
     s.add_argument("--refine", type=_nonnegative_int, **n,
@@ -96,7 +136,7 @@ def cmd_prepare(args) -> int:
 
 
 def _print_prepare(rep) -> None:
-    counts = {s: sum(1 for v in rep.splits.values() if v == s) for s in ("train", "val", "test")}
+    counts = {s: sum(1 for v in rep.splits.values() if v == s) for s in SPLITS}
     print(f"database {rep.db}: {len(rep.splits)} videos, {rep.frames} frames "
           f"({len(rep.prepared)} prepared, {len(rep.skipped)} already there, {len(rep.failed)} failed)")
     print("splits: " + ", ".join(f"{s} {counts[s]} videos ({100 * rep.fractions.get(s, 0):.1f} %)" for s in counts)
@@ -314,7 +354,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--size", type=_size, default=(720, 1280), help="frame size WIDTHxHEIGHT")
     s.add_argument("--fps", type=_positive_float, default=25.0)
     s.add_argument("--step", type=_positive_int, default=5, help="frame step of the ground-truth motion table")
-    s.add_argument("--camera", choices=["policy", "still"], default="policy",
+    _add_choice(s, "--camera", choices=CAMERA_MODES, default="policy",
                    help="policy: camera-assistant motion; still: camera fixed, tools and tissue move")
     s.add_argument("--texture", nargs="+", type=Path, help="images, videos or .npy frame stacks to build the tissue from")
     s.add_argument("--no-overlay", action="store_true", help="no burnt-in status text in the black border")
@@ -330,8 +370,8 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("prepare", help="crop videos to 240x320 and store them in a frame database with splits", formatter_class=fmt)
     s.add_argument("inputs", nargs="+", type=Path, help="video files and/or folders")
     s.add_argument("--out", type=Path, required=True, help="database folder")
-    s.add_argument("--dataset", choices=["cholec80", "heichole", "autolaparo", "generic"], default="generic")
-    s.add_argument("--crop", choices=["auto", "circle", "none"], default=None,
+    _add_choice(s, "--dataset", choices=DATASETS, default="generic")
+    _add_choice(s, "--crop", choices=CROP_MODES, default=None,
                    help="auto: circle if found else whole frame; circle: fail without one; none: whole frame "
                         "(default: auto, none for autolaparo)")
     s.add_argument("--quality", type=_positive_int, default=90, help="JPEG quality of the store")
@@ -348,13 +388,13 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("estimate", help="estimate camera motion of every frame pair of a database -> motion table",
                        formatter_class=fmt)
     s.add_argument("db", type=Path)
-    s.add_argument("--estimator", choices=["deep", "sift", "magsac", "orb", "loftr"], default="deep")
+    _add_choice(s, "--estimator", choices=ESTIMATORS, default="deep")
     s.add_argument("--weights", help="deep: estimator checkpoint or the authors' TorchScript file (default: shipped); "
                                      "loftr: kornia LoFTR weights (required)")
     s.add_argument("--step", type=_positive_int, default=5, help="frame step dn of the pairs (t, t+dn)")
     _add_deep_options(s)
     s.add_argument("--out", type=Path, help="output Parquet (default: DB/motion_ESTIMATOR_stepN.parquet)")
-    s.add_argument("--split", choices=["train", "val", "test"], help="only videos of this split")
+    _add_choice(s, "--split", choices=SPLITS, help="only videos of this split")
     s.add_argument("--batch-size", type=_positive_int)
     s.add_argument("--workers", type=int, help="DataLoader worker processes (features run in them)")
     s.add_argument("--device", help="cpu, cuda, cuda:1 (default: cuda if available)")
@@ -386,10 +426,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--checkpoint", nargs="*", default=[], help="predictor.pt or Lightning .ckpt files of `train`")
     s.add_argument("--names", nargs="*", help="names of the checkpoints in the table")
     s.add_argument("--motion", type=Path, help="offline motion table (default: DB/motion_*_step5.parquet)")
-    s.add_argument("--split", default="test", choices=["train", "val", "test"])
-    s.add_argument("--target", default="estimator", choices=["estimator", "truth"],
+    _add_choice(s, "--split", default="test", choices=SPLITS)
+    _add_choice(s, "--target", default="estimator", choices=EVALUATION_TARGETS,
                    help="compare with the estimator's motion table or the synthetic ground truth")
-    s.add_argument("--inputs", default="target", choices=["target", "estimator"],
+    _add_choice(s, "--inputs", default="target", choices=EVALUATION_INPUTS,
                    help="with --target truth: the recall motions Taylor and history predictors extrapolate come "
                         "from the truth (target) or, as deployed, from the estimator's table (--motion)")
     s.add_argument("--device")
@@ -413,8 +453,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("bench-estimators", help="accuracy/speed/memory of the estimators on synthetic ground truth",
                        formatter_class=fmt)
     s.add_argument("--db", type=Path, help="a DB with truth.parquet (default: synthesize a small one)")
-    s.add_argument("--estimators", nargs="+", default=["deep", "sift", "magsac", "orb", "loftr"],
-                   choices=["deep", "sift", "magsac", "orb", "loftr"])
+    _add_choice(s, "--estimators", nargs="+", default=ESTIMATORS, choices=ESTIMATORS)
     s.add_argument("--weights", nargs="+", help="deep estimator weights, one set of rows per file (default: shipped)")
     _add_deep_options(s, many=True)
     s.add_argument("--loftr-weights", help="kornia LoFTR weights (LoFTR is skipped without them)")
