@@ -90,7 +90,28 @@ class TestErrors:
         from endomotion.cli import AMP_CHOICES
         from endomotion.estimation.deep import AMP_CHOICES as LIB
 
-        assert AMP_CHOICES == LIB
+        assert tuple(AMP_CHOICES) == LIB
+
+    def test_choices_come_from_the_library(self):
+        from endomotion.data.datasets import DATASETS
+        from endomotion.data.prepare import CROP_MODES
+        from endomotion.data.splits import SPLITS
+        from endomotion.estimation.registry import ESTIMATORS
+        from endomotion.evaluation.evaluate import INPUTS, TARGETS
+
+        sub = next(a for a in build_parser()._actions if a.dest == "command").choices
+        choices = lambda cmd, dest: tuple(next(a for a in sub[cmd]._actions if a.dest == dest).choices)  # noqa: E731
+        assert choices("prepare", "dataset") == tuple(DATASETS) and choices("prepare", "crop") == CROP_MODES
+        assert choices("estimate", "estimator") == ESTIMATORS == choices("bench-estimators", "estimators")
+        assert choices("estimate", "split") == SPLITS == choices("evaluate", "split")
+        assert choices("evaluate", "target") == TARGETS and choices("evaluate", "inputs") == INPUTS
+        assert choices("synth", "camera") == ("policy", "still")
+
+    def test_help_does_not_import_torch(self):
+        r = subprocess.run([sys.executable, "-c", "import sys; from endomotion.cli import main\n"
+                            "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+                            "print('torch' in sys.modules, file=sys.stderr)"], capture_output=True, text=True, timeout=300)
+        assert r.stderr.strip().endswith("False"), r.stderr
 
     def test_loftr_without_weights(self, tmp_path):
         r = run("estimate", tmp_path, "--estimator", "loftr")
@@ -118,6 +139,12 @@ class TestWork:
         assert "1 videos, 25 frames" in r.stdout
         r = run("info", tmp_path / "db")
         assert r.returncode == 0 and "synth_000" in r.stdout
+        assert "1 videos, 25 frames" in r.stdout and "train: 1 videos, 25 frames @ 25 fps" in r.stdout
+        assert "split seed 0" in r.stdout and "motion tables: truth.parquet" in r.stdout
+        assert "AutoLaparo labels: none" in r.stdout
+        r = run("info", tmp_path / "db", "--json")
+        assert r.returncode == 0
+        assert json.loads(r.stdout) == json.loads((tmp_path / "db" / "manifest.json").read_text())
 
     def test_fov_no_circle(self, tmp_path):
         import numpy as np

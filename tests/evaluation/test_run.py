@@ -1,0 +1,80 @@
+"""`run_evaluation`: the evaluate -> figures -> report flow of the CLI and the demo, and the typed result."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from endomotion.evaluation.evaluate import EvaluateConfig, EvaluationResult, evaluate, format_results
+from endomotion.evaluation.run import EvaluationRun, format_run, run_evaluation
+from endomotion.prediction.checkpoint import save_predictor
+from endomotion.prediction.model import MotionPredictor
+
+
+@pytest.fixture(scope="module")
+def ckpt(tmp_path_factory):
+    p = tmp_path_factory.mktemp("ck") / "p.pt"
+    save_predictor(p, MotionPredictor("resnet18", recall=4, preview=1), {"dn": 2, "input_size": [48, 64], "sigma": 1.0})
+    return p
+
+
+def _config(**kw):
+    return EvaluateConfig(split="train", num_workers=0, checkpoint_names=["r18"], **kw)
+
+
+class TestEvaluationResult:
+    def test_typed_fields_and_json(self, pred_db, ckpt, tmp_path):
+        ev = evaluate(pred_db, [ckpt], motion=pred_db / "truth.parquet", config=_config(target="truth"))
+        assert isinstance(ev, EvaluationResult)
+        n = len(ev.index)
+        assert ev.target.shape == (n, 1, 4, 2) and ev.methods == ["taylor_o1", "taylor_o2", "r18"]
+        assert all(p.shape == ev.target.shape for p in ev.predictions.values())
+        assert {k: len(v) for k, v in ev.per_sequence.items()} == {k: n for k in ev.per_sequence}
+        d = ev.to_dict()
+        assert d == ev.results and d is not ev.results
+        assert json.loads(json.dumps(d)) == d  # results.json is plain JSON
+
+
+class TestRunEvaluation:
+    def test_writes_what_evaluate_wrote(self, pred_db, ckpt, tmp_path):
+        out = tmp_path / "eval"
+        run = run_evaluation(pred_db, [ckpt], motion=pred_db / "truth.parquet", out=out, config=_config(target="truth"))
+        assert isinstance(run, EvaluationRun) and run.autolaparo is None and not run.further
+        for f in ("results.json", "results.md", "per_sequence.parquet", "report.html", "report.md",
+                  "figures/results_bars.png", "figures/blend.png"):
+            assert (out / f).is_file(), f
+        assert run.report == out / "report.html" and run.paths["json"] == out / "results.json"
+        assert json.loads((out / "results.json").read_text()) == run.evaluation.to_dict()
+        assert (out / "results.md").read_text() == format_results(run.evaluation.results) + "\n"
+        assert format_run(run) == format_results(run.evaluation.results)
+
+    def test_same_numbers_as_evaluate(self, pred_db, ckpt, tmp_path):
+        cfg = _config(target="truth")
+        run = run_evaluation(pred_db, [ckpt], motion=pred_db / "truth.parquet", out=tmp_path / "a", config=cfg,
+                             report=False)
+        ev = evaluate(pred_db, [ckpt], motion=pred_db / "truth.parquet", config=cfg)
+        assert run.report is None and not (tmp_path / "a" / "report.html").exists()
+        for k in ev.per_sequence:
+            np.testing.assert_array_equal(run.evaluation.per_sequence[k], ev.per_sequence[k])
+        torch.testing.assert_close(run.evaluation.predictions["r18"], ev.predictions["r18"])
+
+    def test_demo_options(self, pred_db, ckpt, tmp_path):
+        """vs_estimator beside the truth target, training curves and extra figures before the report."""
+        from endomotion.viz.plots import plot_results_bars
+
+        from ..viz.test_viz import _results, _write_metrics
+
+        extra = plot_results_bars(_results(), tmp_path / "motion_stats.png")
+        out = tmp_path / "eval"
+        run = run_evaluation(pred_db, [ckpt], motion=pred_db / "truth.parquet", out=out,
+                             config=_config(target="truth", inputs="estimator"), also_vs_estimator=True,
+                             training_logs=_write_metrics(tmp_path), extra_figures=[extra, tmp_path / "absent.png"],
+                             report_title="endomotion demo")
+        paper = json.loads((out / "vs_estimator" / "results.json").read_text())
+        assert paper["target"] == "estimator" and set(run.further) == {"vs_estimator"}
+        assert (out / "figures" / "training_curves.png").is_file() and (out / "figures" / "motion_stats.png").is_file()
+        page = run.report.read_text()
+        assert "endomotion demo" in page and 'id="results-table-vs_estimator"' in page and "motion_stats.png" in page
+        text = format_run(run)
+        assert text.index("against the estimator") < text.index("against the truth")
