@@ -322,8 +322,7 @@ def cmd_stats(args) -> int:
         print(f"plot: {args.plot}")
     if args.json:
         from .io.atomic import atomic_write_json
-        atomic_write_json(args.json, {"sigma": stats.sigma, "n": stats.n, "counts": stats.counts,
-                                      "fractions": stats.fractions})
+        atomic_write_json(args.json, stats.to_dict())
     return 0
 
 

@@ -198,3 +198,10 @@ def test_plot_is_a_png(tmp_path):
     plot_distribution(motion_distribution(table, sigma=1.0), out)
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert [p.name for p in out.parent.iterdir()] == ["dist.png"]  # no temp file left behind
+
+
+def test_stats_to_dict_is_the_json_of_stats():
+    from endomotion.evaluation.stats import MotionStats
+
+    s = MotionStats(sigma=1.5, n=2, n_invalid=1, counts={"static": 2}, fractions={"static": 1.0}, per_video={"v": {}})
+    assert s.to_dict() == {"sigma": 1.5, "n": 2, "counts": {"static": 2}, "fractions": {"static": 1.0}}

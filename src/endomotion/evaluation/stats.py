@@ -207,6 +207,10 @@ class MotionStats:
     fractions: dict[str, float]
     per_video: dict[str, dict[str, int]] = field(default_factory=dict)
 
+    def to_dict(self) -> dict:
+        """``sigma``, ``n``, ``counts`` and ``fractions``: the JSON of ``endomotion stats --json``."""
+        return {"sigma": self.sigma, "n": self.n, "counts": self.counts, "fractions": self.fractions}
+
 
 def motion_distribution(table: MotionTable, *, sigma: float | None = None, dominance: float = 0.6,
                         size: tuple[int, int] | None = None) -> MotionStats:
