@@ -6,8 +6,11 @@ Exit codes: 0 success, 1 failed work, 2 usage error, 130 interrupted. ``--debug`
 from __future__ import annotations
 
 import argparse
+import functools
+import importlib
 import json
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 from . import __version__
@@ -25,13 +28,50 @@ def _size(text: str) -> tuple[int, int]:
     return h, w
 
 
-AMP_CHOICES = ("auto", "bf16", "fp16", "none")  # = estimation.deep.AMP_CHOICES (not imported: keeps --help fast)
+class _Choices(Sequence):
+    """A choice list imported from the library module that defines it, when argparse first looks at it: building
+    the parser imports nothing (``estimation.deep`` pulls in torch, seconds on a small machine), and only the
+    ``--help`` or the parsing of a command that offers the choice pays for the import."""
+
+    def __init__(self, module: str, name: str):
+        self.module, self.name = module, name
+
+    @functools.cached_property
+    def values(self) -> tuple:
+        return tuple(getattr(importlib.import_module(self.module, __package__), self.name))  # a dict: its keys
+
+    def __getitem__(self, i):
+        return self.values[i]
+
+    def __len__(self) -> int:
+        return len(self.values)
+
+    def __repr__(self) -> str:  # as --help shows a default
+        return repr(list(self.values))
+
+
+def _add_choice(parser, *flags: str, choices: _Choices, **kw) -> argparse.Action:
+    """``parser.add_argument(*flags, choices=choices, **kw)``, with the choices set after the action is made
+    (``add_argument`` formats the metavar to check it, which would import the choices' module)."""
+    action = parser.add_argument(*flags, **kw)
+    action.choices = choices
+    return action
+
+
+AMP_CHOICES = _Choices(".estimation.deep", "AMP_CHOICES")
+ESTIMATORS = _Choices(".estimation.registry", "ESTIMATORS")
+SPLITS = _Choices(".data.splits", "SPLITS")
+DATASETS = _Choices(".data.datasets", "DATASETS")
+CROP_MODES = _Choices(".data.prepare", "CROP_MODES")
+CAMERA_MODES = _Choices(".data.synth", "_CAMERA_MODES")
+EVALUATION_TARGETS = _Choices(".evaluation.evaluate", "TARGETS")
+EVALUATION_INPUTS = _Choices(".evaluation.evaluate", "INPUTS")
 
 
 def _add_deep_options(s, many: bool = False) -> None:
     """``--amp``/``--refine`` of the deep estimator (``many``: several values, one benchmark row each)."""
     n = {"nargs": "+"} if many else {}
-    s.add_argument("--amp", choices=AMP_CHOICES, **n,
+    _add_choice(s, "--amp", choices=AMP_CHOICES, **n,
                    help="deep: autocast dtype (auto: bf16 on CUDA with bf16 and on CPUs with native bf16; "
                         "default: the checkpoint's recommendation)")
     s.add_argument("--refine", type=_nonnegative_int, **n,
@@ -96,7 +136,7 @@ def cmd_prepare(args) -> int:
 
 
 def _print_prepare(rep) -> None:
-    counts = {s: sum(1 for v in rep.splits.values() if v == s) for s in ("train", "val", "test")}
+    counts = {s: sum(1 for v in rep.splits.values() if v == s) for s in SPLITS}
     print(f"database {rep.db}: {len(rep.splits)} videos, {rep.frames} frames "
           f"({len(rep.prepared)} prepared, {len(rep.skipped)} already there, {len(rep.failed)} failed)")
     print("splits: " + ", ".join(f"{s} {counts[s]} videos ({100 * rep.fractions.get(s, 0):.1f} %)" for s in counts)
@@ -108,14 +148,10 @@ def _print_prepare(rep) -> None:
 
 
 def cmd_info(args) -> int:
-    from .io.store import FrameStore
+    from .io.summary import describe_database
 
-    db = FrameStore(args.db)
-    print(json.dumps({k: v for k, v in db.manifest.items() if k != "videos"}, indent=2))
-    for e in db.videos():
-        c = e.circle
-        circ = f"circle ({c['center_x']:.0f}, {c['center_y']:.0f}) r={c['radius']:.0f}" if c else "no circle"
-        print(f"{e.id:20s} {e.split:5s} {e.frames:7d} frames @ {e.fps:g} fps  {circ}")
+    summary = describe_database(args.db)
+    print(json.dumps(summary.manifest, indent=2) if args.json else summary.format())
     return 0
 
 
@@ -217,30 +253,17 @@ def cmd_train(args) -> int:
 
 def cmd_evaluate(args) -> int:
     _quiet_lightning()
-    from .evaluation.evaluate import EvaluateConfig, evaluate, format_results, write_figures, write_outputs
-    from .io.motion_table import read_motion_table
+    from .evaluation.evaluate import EvaluateConfig
+    from .evaluation.run import format_run, run_evaluation
 
-    motion = read_motion_table(args.motion or _default_motion(args.db))  # read once: AutoLaparo scoring reuses it
-    device = _device(args)
-    ev = evaluate(args.db, args.checkpoint, motion=motion,
-                  config=EvaluateConfig(split=args.split, target=args.target, inputs=args.inputs, device=device,
-                                        checkpoint_names=args.names or []))
-    paths = write_outputs(args.out, ev)
-    print(format_results(ev["results"]))
-    if (args.db / "labels.parquet").is_file():
-        from .evaluation.autolaparo import evaluate_autolaparo, format_autolaparo, plot_displacements
-        from .io.atomic import atomic_write_json
-
-        al = evaluate_autolaparo(args.db, args.checkpoint, motion=motion, device=device, names=args.names)
-        atomic_write_json(args.out / "autolaparo.json", {k: v for k, v in al.items() if k != "clips"})
-        plot_displacements(al, args.out / "autolaparo_displacement.png")
-        print("\n" + format_autolaparo(al))
-    write_figures(args.out, ev, args.db)
-    if not args.no_report:
-        from .viz.report import write_report
-        html, _ = write_report(args.out)
-        print(f"\nreport: {html}")
-    print(f"results: {paths['json']}  per sequence: {paths['parquet']}")
+    run = run_evaluation(args.db, args.checkpoint, motion=args.motion or _default_motion(args.db), out=args.out,
+                         config=EvaluateConfig(split=args.split, target=args.target, inputs=args.inputs,
+                                               device=_device(args), checkpoint_names=args.names or []),
+                         report=not args.no_report)
+    print(format_run(run))
+    if run.report is not None:
+        print(f"\nreport: {run.report}")
+    print(f"results: {run.paths['json']}  per sequence: {run.paths['parquet']}")
     return 0
 
 
@@ -272,59 +295,19 @@ def cmd_segments(args) -> int:
 
 def cmd_bench_estimators(args) -> int:
     _quiet_lightning()
-    import dataclasses
-    import itertools
-    import tempfile
-
-    import torch
-
-    from .estimation.registry import make_estimator
-    from .evaluation.bench import bench_estimators, format_bench, make_bench_db
-    from .io.atomic import atomic_write_json, atomic_write_text
+    from .estimation.registry import build_estimators
+    from .evaluation.bench import run_estimator_bench
     from .utils.progress import RichProgress
 
     device = _device(args)
-    ests = {}
-    timing_only = set()
-    for name in args.estimators:
-        if name == "loftr" and not args.loftr_weights:
-            if args.loftr_random:
-                from .estimation.features import LoFTREstimator
-
-                e = LoFTREstimator(None, device=device, allow_random=True)
-                e.name = "loftr_ransac (random weights)"
-                ests[e.name] = e
-                timing_only.add(e.name)
-            else:
-                print("note: loftr skipped (give --loftr-weights to include it, or --loftr-random to time it)",
-                      file=sys.stderr)
-            continue
-        if name == "deep":  # one row per --weights x --amp x --refine combination
-            many = len(args.weights or []) > 1
-            for weights, amp, refine in itertools.product(args.weights or [None], args.amp or [None],
-                                                          args.refine or [None]):
-                e = make_estimator(name, weights=weights, device=device, **_given(amp=amp, refine=refine))
-                dtype = {None: "fp32", torch.bfloat16: "bf16", torch.float16: "fp16"}[e.amp_dtype]
-                passes = e.refine + 1
-                label = f"{e.name} {Path(weights).name}" if many else e.name
-                ests[f"{label} ({passes} pass{'es' if passes > 1 else ''}, {dtype})"] = e
-            continue
-        w = args.loftr_weights if name == "loftr" else None
-        e = make_estimator(name, weights=w, device=device)
-        ests[e.name] = e
-    with tempfile.TemporaryDirectory() as tmp:
-        db = args.db
-        if db is None:
-            with RichProgress() as progress:
-                db = make_bench_db(Path(tmp), videos=args.videos, still_videos=args.still_videos, seed=args.seed,
-                                   progress=progress)
-        rows = bench_estimators(db, ests, pairs=args.pairs, seed=args.seed, device=device,
-                                timing_only=frozenset(timing_only))
-    table = format_bench(rows)
+    ests = build_estimators(args.estimators, weights=args.weights, amp=args.amp, refine=args.refine,
+                            loftr_weights=args.loftr_weights, loftr_random=args.loftr_random, device=device)
+    for note in ests.notes:
+        print(f"note: {note}", file=sys.stderr)
+    _, table = run_estimator_bench(ests.estimators, db=args.db, timing_only=ests.timing_only, pairs=args.pairs,
+                                   seed=args.seed, device=device, videos=args.videos, still_videos=args.still_videos,
+                                   out=args.out, progress=RichProgress)
     print(table)
-    if args.out:
-        atomic_write_text(args.out / "estimators.md", table + "\n")
-        atomic_write_json(args.out / "estimators.json", [dataclasses.asdict(r) for r in rows])
     return 0
 
 
@@ -339,8 +322,7 @@ def cmd_stats(args) -> int:
         print(f"plot: {args.plot}")
     if args.json:
         from .io.atomic import atomic_write_json
-        atomic_write_json(args.json, {"sigma": stats.sigma, "n": stats.n, "counts": stats.counts,
-                                      "fractions": stats.fractions})
+        atomic_write_json(args.json, stats.to_dict())
     return 0
 
 
@@ -371,7 +353,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--size", type=_size, default=(720, 1280), help="frame size WIDTHxHEIGHT")
     s.add_argument("--fps", type=_positive_float, default=25.0)
     s.add_argument("--step", type=_positive_int, default=5, help="frame step of the ground-truth motion table")
-    s.add_argument("--camera", choices=["policy", "still"], default="policy",
+    _add_choice(s, "--camera", choices=CAMERA_MODES, default="policy",
                    help="policy: camera-assistant motion; still: camera fixed, tools and tissue move")
     s.add_argument("--texture", nargs="+", type=Path, help="images, videos or .npy frame stacks to build the tissue from")
     s.add_argument("--no-overlay", action="store_true", help="no burnt-in status text in the black border")
@@ -387,8 +369,8 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("prepare", help="crop videos to 240x320 and store them in a frame database with splits", formatter_class=fmt)
     s.add_argument("inputs", nargs="+", type=Path, help="video files and/or folders")
     s.add_argument("--out", type=Path, required=True, help="database folder")
-    s.add_argument("--dataset", choices=["cholec80", "heichole", "autolaparo", "generic"], default="generic")
-    s.add_argument("--crop", choices=["auto", "circle", "none"], default=None,
+    _add_choice(s, "--dataset", choices=DATASETS, default="generic")
+    _add_choice(s, "--crop", choices=CROP_MODES, default=None,
                    help="auto: circle if found else whole frame; circle: fail without one; none: whole frame "
                         "(default: auto, none for autolaparo)")
     s.add_argument("--quality", type=_positive_int, default=90, help="JPEG quality of the store")
@@ -399,18 +381,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("info", help="summarise a frame database", formatter_class=fmt)
     s.add_argument("db", type=Path)
+    s.add_argument("--json", action="store_true", help="print the raw manifest.json instead")
     s.set_defaults(func=cmd_info)
 
     s = sub.add_parser("estimate", help="estimate camera motion of every frame pair of a database -> motion table",
                        formatter_class=fmt)
     s.add_argument("db", type=Path)
-    s.add_argument("--estimator", choices=["deep", "sift", "magsac", "orb", "loftr"], default="deep")
+    _add_choice(s, "--estimator", choices=ESTIMATORS, default="deep")
     s.add_argument("--weights", help="deep: estimator checkpoint or the authors' TorchScript file (default: shipped); "
                                      "loftr: kornia LoFTR weights (required)")
     s.add_argument("--step", type=_positive_int, default=5, help="frame step dn of the pairs (t, t+dn)")
     _add_deep_options(s)
     s.add_argument("--out", type=Path, help="output Parquet (default: DB/motion_ESTIMATOR_stepN.parquet)")
-    s.add_argument("--split", choices=["train", "val", "test"], help="only videos of this split")
+    _add_choice(s, "--split", choices=SPLITS, help="only videos of this split")
     s.add_argument("--batch-size", type=_positive_int)
     s.add_argument("--workers", type=int, help="DataLoader worker processes (features run in them)")
     s.add_argument("--device", help="cpu, cuda, cuda:1 (default: cuda if available)")
@@ -442,10 +425,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--checkpoint", nargs="*", default=[], help="predictor.pt or Lightning .ckpt files of `train`")
     s.add_argument("--names", nargs="*", help="names of the checkpoints in the table")
     s.add_argument("--motion", type=Path, help="offline motion table (default: DB/motion_*_step5.parquet)")
-    s.add_argument("--split", default="test", choices=["train", "val", "test"])
-    s.add_argument("--target", default="estimator", choices=["estimator", "truth"],
+    _add_choice(s, "--split", default="test", choices=SPLITS)
+    _add_choice(s, "--target", default="estimator", choices=EVALUATION_TARGETS,
                    help="compare with the estimator's motion table or the synthetic ground truth")
-    s.add_argument("--inputs", default="target", choices=["target", "estimator"],
+    _add_choice(s, "--inputs", default="target", choices=EVALUATION_INPUTS,
                    help="with --target truth: the recall motions Taylor and history predictors extrapolate come "
                         "from the truth (target) or, as deployed, from the estimator's table (--motion)")
     s.add_argument("--device")
@@ -469,8 +452,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("bench-estimators", help="accuracy/speed/memory of the estimators on synthetic ground truth",
                        formatter_class=fmt)
     s.add_argument("--db", type=Path, help="a DB with truth.parquet (default: synthesize a small one)")
-    s.add_argument("--estimators", nargs="+", default=["deep", "sift", "magsac", "orb", "loftr"],
-                   choices=["deep", "sift", "magsac", "orb", "loftr"])
+    _add_choice(s, "--estimators", nargs="+", default=ESTIMATORS, choices=ESTIMATORS)
     s.add_argument("--weights", nargs="+", help="deep estimator weights, one set of rows per file (default: shipped)")
     _add_deep_options(s, many=True)
     s.add_argument("--loftr-weights", help="kornia LoFTR weights (LoFTR is skipped without them)")
