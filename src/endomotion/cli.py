@@ -63,7 +63,7 @@ ESTIMATORS = _Choices(".estimation.registry", "ESTIMATORS")
 SPLITS = _Choices(".data.splits", "SPLITS")
 DATASETS = _Choices(".data.datasets", "DATASETS")
 CROP_MODES = _Choices(".data.prepare", "CROP_MODES")
-CAMERA_MODES = _Choices(".data.synth", "_CAMERA_MODES")
+CAMERA_MODES = _Choices(".data.synth", "CAMERA_MODES")
 EVALUATION_TARGETS = _Choices(".evaluation.evaluate", "TARGETS")
 EVALUATION_INPUTS = _Choices(".evaluation.evaluate", "INPUTS")
 

@@ -26,11 +26,12 @@ One module a job:
 """
 
 from .camera import camera_matrix, ground_truth_duv, min_jerk, still_fraction
-from .config import CameraPolicy, SynthConfig, ToolMotion
+from .config import CAMERA_MODES, CameraPolicy, SynthConfig, ToolMotion
 from .files import SIDECAR_KEY, SIDECAR_VERSION, SynthVideo, is_complete, synthesize, synthesize_video, video_seeds
 from .policy import Trajectory, simulate
 
 __all__ = [
+    "CAMERA_MODES",
     "SIDECAR_KEY",
     "SIDECAR_VERSION",
     "CameraPolicy",

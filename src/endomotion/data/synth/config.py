@@ -16,7 +16,7 @@ import numpy as np
 from ...config import from_dict, to_dict
 from ...errors import ConfigError
 
-__all__ = ["CameraPolicy", "ToolMotion", "SynthConfig"]
+__all__ = ["CAMERA_MODES", "CameraPolicy", "ToolMotion", "SynthConfig"]
 
 
 @dataclass
@@ -63,7 +63,8 @@ class ToolMotion:
     dark_shaft_prob: float = 0.3  # probability of a black (insulated) shaft with metallic jaws instead of a metallic one
 
 
-_CAMERA_MODES = ("policy", "still")
+CAMERA_MODES = ("policy", "still")
+"""Values of `SynthConfig.camera`: the simulated assistant moves the camera, or the camera never moves."""
 
 
 @dataclass
@@ -101,8 +102,8 @@ class SynthConfig:
         self.texture = [str(p) for p in (self.texture or [])]
         if self.size[0] < 64 or self.size[1] < 64:
             raise ConfigError(f"synth size must be at least 64x64, got {self.size[1]}x{self.size[0]}")
-        if self.camera not in _CAMERA_MODES:
-            raise ConfigError(f"synth camera must be one of {', '.join(_CAMERA_MODES)}, got {self.camera!r}")
+        if self.camera not in CAMERA_MODES:
+            raise ConfigError(f"synth camera must be one of {', '.join(CAMERA_MODES)}, got {self.camera!r}")
         if self.n_tools is not None and self.n_tools not in (0, 1, 2):
             raise ConfigError(f"synth n_tools must be 0, 1, 2 or null, got {self.n_tools!r}")
         if not self.fps > 0 or not self.seconds > 0:
