@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import torch
 
 from endomotion.errors import StoreError
 from endomotion.io.store import FrameReader, FrameStore, FrameWriter, VideoEntry
@@ -72,6 +73,21 @@ class TestFrameStore:
         assert db.read("a", [0, 4]).shape == (2, 240, 320, 3)
         with pytest.raises(StoreError, match="no video"):
             db.read("b", [0])
+
+    def test_read_tensor(self, tmp_path, endo_crops):
+        with FrameWriter(tmp_path / "frames" / "a.jpgs") as w:
+            for f in endo_crops[:5]:
+                w.append(f)
+        FrameStore.write_manifest(tmp_path, [VideoEntry("a", "a.mp4", 25.0, 5)])
+        db = FrameStore(tmp_path)
+        raw = db.read("a", [4, 1])
+        x = db.read_tensor("a", [4, 1])
+        assert x.shape == (2, 3, 240, 320) and x.dtype == torch.float32 and 0 <= x.min() and x.max() <= 1
+        assert torch.equal(x, torch.from_numpy(raw).permute(0, 3, 1, 2).float() / 255)
+        u = db.read_tensor("a", [4, 1], dtype=torch.uint8, device="cpu")
+        assert u.dtype == torch.uint8 and u.is_contiguous() and torch.equal(u, torch.from_numpy(raw).permute(0, 3, 1, 2))
+        with pytest.raises(StoreError, match="out of range"):
+            db.read_tensor("a", [5])
 
     def test_missing_db(self, tmp_path):
         with pytest.raises(StoreError, match="no such database"):

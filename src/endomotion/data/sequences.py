@@ -22,6 +22,7 @@ from torch.utils.data import Dataset, Sampler, WeightedRandomSampler
 
 from ..errors import MotionTableError, UsageError
 from ..geometry import corner_norm
+from ..io.frames import frames_to_tensor
 from ..io.motion_table import MotionTable
 from ..io.store import FrameStore
 
@@ -171,19 +172,15 @@ class SequenceDataset(Dataset):
         idx = self.index.frame_indices(i)
         item = {"video": self._vid[v], "frames": torch.from_numpy(idx), "anchor": bool(self.anchors[i])}
         if self.input_size is None:
-            item["clip"] = _to_tchw(self.db.read(v, idx))
+            item["clip"] = self.db.read_tensor(v, idx, dtype=torch.uint8)
             return item
         n = self.index.spec.recall
         got = dict(zip(self._want, self.db.read(v, idx[self._want])))
-        item["recall"] = _to_tchw(resize_frames(np.stack([got[k] for k in range(n)]), self.input_size))
+        recall = resize_frames(np.stack([got[k] for k in range(n)]), self.input_size)
+        item["recall"] = frames_to_tensor(recall, dtype=torch.uint8)
         if self.pair_range is not None:
-            item["pairs"] = _to_tchw(np.stack([got[k] for k in self._pair_pos]))
+            item["pairs"] = frames_to_tensor(np.stack([got[k] for k in self._pair_pos]), dtype=torch.uint8)
         return item
-
-
-def _to_tchw(frames: np.ndarray) -> torch.Tensor:
-    """uint8 ``(T, H, W, 3)`` -> contiguous ``(T, 3, H, W)`` tensor."""
-    return torch.from_numpy(np.ascontiguousarray(frames)).permute(0, 3, 1, 2).contiguous()
 
 
 def make_sampler(kind: str, anchors: np.ndarray, *, weight: float = 5.0, num_samples: int | None = None,

@@ -73,7 +73,7 @@ class PairDataset(Dataset):
 
     def __getitem__(self, i: int) -> dict:
         vi, t = self.locate(i)
-        frames = torch.from_numpy(self.db.read(self.videos[vi], [t, t + self.step])).permute(0, 3, 1, 2).contiguous()
+        frames = self.db.read_tensor(self.videos[vi], [t, t + self.step], dtype=torch.uint8)   # (2, 3, H, W)
         item = {"vid": vi, "t": t}
         if self.worker_estimator is not None:
             with torch.inference_mode():

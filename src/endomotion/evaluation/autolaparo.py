@@ -25,6 +25,7 @@ from ..data.sequences import SequenceSpec, resize_frames
 from ..errors import EndomotionError, StoreError
 from ..geometry import center_displacement
 from ..io.atomic import atomic_path
+from ..io.frames import frames_to_tensor
 from ..io.motion_table import MotionTable, read_motion_table
 from ..io.store import FrameStore
 from ..prediction.checkpoint import load_predictor
@@ -108,7 +109,7 @@ def evaluate_autolaparo(db_root: str | Path, checkpoints: list[str | Path], *, m
             raw = db.read(v, s + np.arange(spec.recall) * spec.dn)
             for j, (model, meta) in enumerate(models):
                 size = tuple(meta.get("input_size", WORK_SIZE))
-                x = torch.from_numpy(resize_frames(raw, size)).permute(0, 3, 1, 2)[None].float().div_(255).to(device)
+                x = frames_to_tensor(resize_frames(raw, size), device=device)[None]
                 outs[j].append(predict(model, x, hist_t[c : c + 1], size)[0, 0].float().cpu())
     for name, out in zip(model_names, outs):
         preds[name] = torch.stack(out)

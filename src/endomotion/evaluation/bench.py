@@ -23,6 +23,7 @@ import torch
 from ..errors import StoreError
 from ..estimation.base import network_of
 from ..geometry import corner_norm, mean_pairwise_distance
+from ..io.frames import frames_to_tensor
 from ..io.motion_table import read_motion_table
 from ..io.store import FrameStore
 from ..utils.machine import machine_line
@@ -125,8 +126,7 @@ def _load(db: FrameStore, truth, rows: np.ndarray, step: int) -> tuple[torch.Ten
     for r in rows:
         f = db.read(str(truth.video[r]), [int(truth.frame[r]), int(truth.frame[r]) + step])
         a.append(f[0]); b.append(f[1])
-    to = lambda x: torch.from_numpy(np.stack(x)).permute(0, 3, 1, 2).float().div_(255.0)
-    return to(a), to(b)
+    return frames_to_tensor(np.stack(a)), frames_to_tensor(np.stack(b))
 
 
 def _run(est, img_a: torch.Tensor, img_b: torch.Tensor, batch: int):
@@ -191,7 +191,7 @@ def bench_estimators(db_root: str | Path, estimators: dict[str, object], *, pair
                 gain, gain_n = motion_gain(duv[valid], gt[valid])
             seq_ms = float("nan")
             if seq_v is not None:
-                fr = torch.from_numpy(db.read(seq_v, np.arange(15) * step)).permute(0, 3, 1, 2).float().div_(255).to(device)
+                fr = db.read_tensor(seq_v, np.arange(15) * step, device=device)
                 t1 = time.perf_counter()
                 _run(est, fr[:-1], fr[1:], 32 if is_deep else 1)
                 if torch.cuda.is_available():

@@ -42,6 +42,7 @@ import cv2
 import numpy as np
 
 from ..errors import VideoError
+from ..io.frames import evenly_spaced
 from ..io.video import iter_frames, probe
 from .crop import Circle
 
@@ -642,7 +643,7 @@ def detect_video(
     want: set[int] | None = None
     stop = None
     if frames is not None and info.frame_count > frames:
-        idx = np.unique(np.round(np.linspace(0, info.frame_count - 1, int(frames))).astype(np.int64))
+        idx = evenly_spaced(info.frame_count, int(frames))
         want = set(int(i) for i in idx)
         stop = int(idx[-1]) + 1
     per_frame: list[Circle | None] = []

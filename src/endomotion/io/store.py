@@ -25,6 +25,7 @@ import os
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -32,6 +33,10 @@ import numpy as np
 from .. import WORK_SIZE
 from ..errors import StoreError
 from .atomic import atomic_path, atomic_write_json
+from .frames import frames_to_tensor
+
+if TYPE_CHECKING:
+    import torch
 
 __all__ = ["FrameWriter", "FrameReader", "FrameStore", "VideoEntry", "encode_jpeg", "decode_jpeg", "MANIFEST", "STORE_VERSION"]
 
@@ -228,6 +233,7 @@ class FrameStore:
     Example:
         >>> db = FrameStore("demo-run/db")                         # doctest: +SKIP
         >>> clip = db.read("synth_000", [0, 5, 10])                  # uint8 (3, 240, 320, 3)
+        >>> x = db.read_tensor("synth_000", [0, 5, 10])              # float (3, 3, 240, 320) in [0, 1]
         >>> [v.id for v in db.videos(split="test")]
     """
 
@@ -289,6 +295,14 @@ class FrameStore:
     def read(self, video: str, indices) -> np.ndarray:
         """uint8 RGB frames ``(T, H, W, 3)`` of ``video`` at source-frame ``indices``."""
         return self.reader(video).read(indices)
+
+    def read_tensor(self, video: str, indices, *, dtype: torch.dtype | None = None,
+                    device: torch.device | str | None = None) -> torch.Tensor:
+        """Frames of ``video`` at ``indices`` as ``(T, 3, H, W)``: float32 in [0, 1] (or ``dtype``; uint8 unscaled).
+
+        :meth:`read` then :func:`~endomotion.io.frames.frames_to_tensor` (on the CPU, then moved to ``device``).
+        """
+        return frames_to_tensor(self.read(video, indices), dtype=dtype, device=device)
 
     def close(self) -> None:
         for r in self._readers.values():

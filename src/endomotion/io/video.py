@@ -17,6 +17,7 @@ import numpy as np
 
 from ..errors import VideoError
 from .atomic import atomic_path
+from .frames import evenly_spaced
 
 __all__ = ["VideoInfo", "probe", "iter_frames", "iter_cropped_frames", "sample_keyframes", "shrink", "read_frames", "VideoWriter", "write_video", "VIDEO_SUFFIXES"]
 
@@ -264,7 +265,7 @@ def sample_keyframes(path: str | os.PathLike, count: int) -> tuple[list[int], li
             pass
         if not keys:
             return [], []
-        pick = np.unique(np.linspace(0, len(keys) - 1, min(count, len(keys))).round().astype(int))
+        pick = evenly_spaced(len(keys), count)
         return [keys[i][0] for i in pick], [keys[i][1].to_ndarray(format="rgb24") for i in pick]
 
 

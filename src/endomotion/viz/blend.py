@@ -19,6 +19,7 @@ from torch import Tensor
 from ..errors import VideoError
 from ..geometry import Size, rescale_duv, warp_to_target
 from ..io.atomic import atomic_write_bytes
+from ..io.frames import frames_to_tensor
 from ..io.video import write_video
 
 __all__ = ["luminance", "blend", "prediction_blend", "side_by_side", "write_blend_png", "write_blend_video"]
@@ -78,8 +79,7 @@ def _as_chw(name: str, x) -> Tensor:
     if isinstance(x, np.ndarray):
         if x.ndim != 3 or x.shape[2] != 3:
             raise ValueError(f"{name} must be (H, W, 3) uint8 or a (3, H, W) tensor, got array {x.shape}")
-        t = torch.from_numpy(np.ascontiguousarray(x)).permute(2, 0, 1).to(torch.float32)
-        return t / 255.0 if x.dtype == np.uint8 else t
+        return frames_to_tensor(x)
     return _check_chw(name, x)
 
 
