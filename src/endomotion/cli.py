@@ -123,10 +123,11 @@ def cmd_estimate(args) -> int:
     _quiet_lightning()
     from .estimation.offline import EstimateConfig, estimate_db
     from .estimation.registry import make_estimator
+    from .io.motion_table import motion_table_path
 
     device = _device(args)
     est = make_estimator(args.estimator, weights=args.weights, device=device, **_deep_options(args))
-    out = args.out or (args.db / f"motion_{args.estimator}_step{args.step}.parquet")
+    out = args.out or motion_table_path(args.db, args.estimator, args.step)
     devices = args.devices
     if device.startswith("cuda:"):  # one chosen card
         devices = [int(device.split(":", 1)[1])]
@@ -253,7 +254,9 @@ def cmd_report(args) -> int:
 
 
 def _default_motion(db: Path) -> Path:
-    found = sorted(db.glob("motion_*_step5.parquet"))
+    from .io.motion_table import find_motion_tables
+
+    found = find_motion_tables(db, step=5)
     if not found:
         raise UsageError(f"{db}: no motion table found (run `endomotion estimate {db}` or give --motion)")
     return found[0]

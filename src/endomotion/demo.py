@@ -114,12 +114,13 @@ def run_demo(out: str | Path, *, videos: list[Path] | None = None, seed: int = 0
 def _estimate(db: Path) -> tuple[Path, str]:
     from .estimation.offline import EstimateConfig, estimate_db
     from .estimation.registry import default_estimator_path, make_estimator
+    from .io.motion_table import motion_table_path
 
     name = "deep" if default_estimator_path().is_file() else "sift"
     if name == "sift":
         _say("note: no shipped estimator checkpoint found; using SIFT + RANSAC")
     est = make_estimator(name)
-    out = db / f"motion_{name}_step5.parquet"
+    out = motion_table_path(db, name, 5)
     _say(f"[3/7] estimating camera motion with {est.name} -> {out}")
     if not out.is_file():
         estimate_db(db, est, out, EstimateConfig(step=5, devices=1))

@@ -6,7 +6,8 @@ import pyarrow.parquet as pq
 import pytest
 
 from endomotion.errors import MotionTableError
-from endomotion.io.motion_table import DUV_COLUMNS, MotionTable, read_motion_table, write_motion_table
+from endomotion.io.motion_table import (DUV_COLUMNS, MotionTable, find_motion_tables, motion_table_path,
+                                        read_motion_table, write_motion_table)
 
 
 def table(n=6):
@@ -44,6 +45,21 @@ class TestMotionTable:
         write_motion_table(tmp_path / "m.parquet", MotionTable(["v", "v"], [0, 1], 5, duv, [True, False]))
         r = read_motion_table(tmp_path / "m.parquet")
         assert r.valid.tolist() == [True, False]
+
+
+class TestPaths:
+    def test_default_path_and_glob(self, tmp_path):
+        p = motion_table_path(tmp_path, "deep", 5)
+        assert p == tmp_path / "motion_deep_step5.parquet"
+        assert motion_table_path(str(tmp_path), "sift", 1).name == "motion_sift_step1.parquet"
+        assert find_motion_tables(tmp_path, step=5) == []
+        for name in ("sift", "deep"):
+            write_motion_table(motion_table_path(tmp_path, name, 5), table())
+        write_motion_table(motion_table_path(tmp_path, "deep", 1), table())
+        (tmp_path / "truth.parquet").touch()
+        assert find_motion_tables(tmp_path, step=5) == [tmp_path / "motion_deep_step5.parquet",
+                                                        tmp_path / "motion_sift_step5.parquet"]
+        assert find_motion_tables(tmp_path, 1) == [tmp_path / "motion_deep_step1.parquet"]
 
 
 class TestBadInput:

@@ -13,7 +13,9 @@ valid      bool      optional; ``False`` where an estimator failed (``duv`` is t
 ========== ========= ==============================================================
 
 File metadata (Parquet key/value) records ``producer``, ``estimator``, ``resolution`` (``"240x320"``) and
-``convention``. Ground truth and estimates share the format.
+``convention``. Ground truth and estimates share the format. ``endomotion estimate`` writes its table next to
+the frame store as ``DB/motion_<estimator>_step<dn>.parquet`` (:func:`motion_table_path`,
+:func:`find_motion_tables`).
 """
 
 from __future__ import annotations
@@ -30,7 +32,8 @@ from .. import WORK_SIZE, __version__
 from ..errors import MotionTableError
 from .atomic import atomic_path
 
-__all__ = ["MotionTable", "DUV_COLUMNS", "CONVENTION", "read_motion_table", "write_motion_table"]
+__all__ = ["MotionTable", "DUV_COLUMNS", "CONVENTION", "read_motion_table", "write_motion_table", "motion_table_path",
+           "find_motion_tables"]
 
 DUV_COLUMNS = ("tl_x", "tl_y", "tr_x", "tr_y", "br_x", "br_y", "bl_x", "bl_y")
 CONVENTION = "endomotion-duv-xy-v1"
@@ -184,3 +187,17 @@ def read_motion_table(path: str | os.PathLike) -> MotionTable:
     except (pa.ArrowInvalid, OSError) as e:
         raise MotionTableError(f"{p}: not a Parquet motion table ({str(e).splitlines()[0]})") from None
     return MotionTable.from_arrow(table, source=str(p))
+
+
+def motion_table_path(db: str | os.PathLike, estimator: str, step: int) -> Path:
+    """Where ``endomotion estimate`` writes the table of ``estimator`` at frame step ``step`` by default.
+
+    Returns:
+        ``db/motion_<estimator>_step<step>.parquet``.
+    """
+    return Path(db) / f"motion_{estimator}_step{int(step)}.parquet"
+
+
+def find_motion_tables(db: str | os.PathLike, step: int) -> list[Path]:
+    """The motion tables of any estimator at ``step`` in ``db`` (:func:`motion_table_path` names), sorted by name."""
+    return sorted(Path(db).glob(motion_table_path(".", "*", step).name))
