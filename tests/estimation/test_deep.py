@@ -29,7 +29,7 @@ from endomotion.estimation.deep import (
     resize_for_net,
     save_estimator,
 )
-from endomotion.estimation.homography_data import PairSynthesisConfig, make_batch
+from endomotion.estimation.pairs import PairSynthesisConfig, make_batch
 from endomotion.estimation.train import EstimatorModule, EstimatorTrainConfig, estimator_loss, train_estimator
 from endomotion.geometry import homography_to_duv, invert_duv, rescale_duv
 from endomotion.io.store import FrameStore, FrameWriter, VideoEntry

@@ -14,7 +14,7 @@ Loss (:func:`estimator_loss`), all in pixels at the network's input size:
   :mod:`endomotion.geometry` (autocast off), gradients flowing into both predictions.
 
 The pairs (homography, flips, photometric augmentation) are synthesised on the device in the training step
-(:func:`~endomotion.estimation.homography_data.make_batch`) from uint8 frame pairs read by the workers.
+(:func:`~endomotion.estimation.pairs.make_batch`) from uint8 frame pairs read by the workers.
 """
 
 from __future__ import annotations
@@ -35,18 +35,9 @@ from ..errors import ConfigError, EndomotionError
 from ..geometry import Size, invert_duv, mean_pairwise_distance
 from ..io.store import FrameStore
 from .deep import AMP_CHOICES, BACKBONES, CONVENTION, HomographyNet, load_weights_into, save_estimator
-from .homography_data import (
-    PairSampler,
-    PairSynthesisConfig,
-    PhotometricConfig,
-    Segment,
-    StillPairDataset,
-    make_batch,
-    read_segments_csv,
-    split_segments,
-    still_segments_from_db,
-    validate_segments,
-)
+from .pair_dataset import PairSampler, StillPairDataset
+from .pairs import PairSynthesisConfig, PhotometricConfig, make_batch
+from .segments import Segment, read_segments_csv, split_segments, still_segments_from_db, validate_segments
 
 __all__ = ["EstimatorTrainConfig", "estimator_loss", "EstimatorModule", "EstimatorDataModule", "train_estimator",
            "resolve_precision"]
@@ -326,8 +317,8 @@ def train_estimator(db_path: str | os.PathLike, segments: list[Segment] | str | 
     Args:
         db_path: frame store (``endomotion prepare`` output).
         segments: ``(video, start, end)`` list (``end`` inclusive), a CSV path
-            (:func:`~endomotion.estimation.homography_data.read_segments_csv`), or None for the still videos
-            of the database (:func:`~endomotion.estimation.homography_data.still_segments_from_db`,
+            (:func:`~endomotion.estimation.segments.read_segments_csv`), or None for the still videos
+            of the database (:func:`~endomotion.estimation.segments.still_segments_from_db`,
             ``config.db_split``).
         config: :class:`EstimatorTrainConfig` or a mapping of its options.
         command: the command line recorded in the checkpoint (default ``sys.argv``).

@@ -20,33 +20,25 @@ training pair with a known camera motion:
 5. the same photometric change (brightness, contrast, saturation, hue, noise level) is applied to both.
 
 Generation is batched on the tensors' device (:func:`make_batch`); random numbers come from a caller-owned
-``torch.Generator``, so a run is reproducible. :class:`StillPairDataset` only reads uint8 frame pairs in
-the data-loader workers; the homographies are made in the training step.
-
-Segments are ``(video, start, end)`` with ``end`` **inclusive** (frame indices of the frame store).
+``torch.Generator``, so a run is reproducible. The uint8 frame pairs come from still-camera segments
+(:mod:`.segments`) through :class:`~endomotion.estimation.pair_dataset.StillPairDataset` in the data-loader
+workers; the homographies are made in the training step.
 """
 
 from __future__ import annotations
 
-import csv
 import math
-import os
 from dataclasses import dataclass, field
-from pathlib import Path
 
-import numpy as np
 import torch
 import torch.nn.functional as F
 from kornia.geometry.transform import get_perspective_transform
 from torch import Tensor
 
 from .. import WORK_SIZE
-from ..errors import EndomotionError
 from ..geometry import Size, image_corners
-from ..io.store import FrameStore
 
 __all__ = [
-    "Segment",
     "PhotometricConfig",
     "PairSynthesisConfig",
     "sample_quads",
@@ -55,16 +47,7 @@ __all__ = [
     "ShadingConfig",
     "sample_shading",
     "make_batch",
-    "StillPairDataset",
-    "PairSampler",
-    "read_segments_csv",
-    "validate_segments",
-    "still_segments_from_db",
-    "split_segments",
 ]
-
-Segment = tuple[str, int, int]
-"""``(video, start_frame, end_frame)``, ``end_frame`` inclusive."""
 
 
 # ------------------------------------------------------------------------------------------------ configs
@@ -414,187 +397,3 @@ def make_batch(frames_a: Tensor, frames_b: Tensor, generator: torch.Generator,
     if return_params:
         return img_a, img_b, duv, params
     return img_a, img_b, duv
-
-
-# ------------------------------------------------------------------------------------------------ segments
-def _open_db(db: FrameStore | str | os.PathLike) -> FrameStore:
-    return db if isinstance(db, FrameStore) else FrameStore(db)
-
-
-def validate_segments(db: FrameStore | str | os.PathLike, segments, *, where: str = "segments") -> list[Segment]:
-    """Check ``(video, start, end)`` segments against a frame store; return them as a list of tuples.
-
-    Raises:
-        EndomotionError: a video not in the store, ``start > end`` or a frame outside the video.
-    """
-    store = _open_db(db)
-    out: list[Segment] = []
-    for i, seg in enumerate(segments):
-        try:
-            video, start, end = seg
-            start, end = int(start), int(end)
-        except (TypeError, ValueError):
-            raise EndomotionError(f"{where}: segment {i} is not (video, start_frame, end_frame): {seg!r}") from None
-        video = str(video)
-        if video not in store:
-            raise EndomotionError(f"{where}: segment {i}: video {video!r} is not in the database {store.root}")
-        n = store.num_frames(video)
-        if start < 0 or end < start or end >= n:
-            raise EndomotionError(f"{where}: segment {i}: frames {start}..{end} outside {video!r} "
-                                  f"(0..{n - 1}, end inclusive)")
-        out.append((video, start, end))
-    return out
-
-
-def read_segments_csv(path: str | os.PathLike, db: FrameStore | str | os.PathLike | None = None) -> list[Segment]:
-    """Still segments from a CSV with columns ``video,start_frame,end_frame`` (``end_frame`` inclusive).
-
-    Other columns are ignored. With ``db``, segments are checked against the frame store.
-
-    Raises:
-        EndomotionError: missing file, missing columns, non-integer frames, segments outside the database.
-    """
-    p = Path(path)
-    if not p.is_file():
-        raise EndomotionError(f"{p}: no such segments file")
-    need = ("video", "start_frame", "end_frame")
-    with open(p, newline="", encoding="utf-8") as f:
-        reader = csv.DictReader(f)
-        cols = [c.strip() for c in (reader.fieldnames or [])]
-        missing = [c for c in need if c not in cols]
-        if missing:
-            raise EndomotionError(f"{p}: missing column(s) {', '.join(missing)} (need {','.join(need)})")
-        reader.fieldnames = cols
-        segs = []
-        for line, row in enumerate(reader, start=2):
-            try:
-                segs.append((str(row["video"]).strip(), int(str(row["start_frame"]).strip()),
-                             int(str(row["end_frame"]).strip())))
-            except (TypeError, ValueError):
-                raise EndomotionError(f"{p}:{line}: start_frame/end_frame must be integers, got "
-                                      f"{row.get('start_frame')!r}, {row.get('end_frame')!r}") from None
-    if db is not None:
-        return validate_segments(db, segs, where=str(p))
-    for i, (v, s, e) in enumerate(segs):
-        if s < 0 or e < s:
-            raise EndomotionError(f"{p}: segment {i} ({v}): bad frame range {s}..{e}")
-    return segs
-
-
-def still_segments_from_db(db: FrameStore | str | os.PathLike, split: str | None = None) -> list[Segment]:
-    """Whole videos whose manifest entry says ``extra["synth"]["camera"] == "still"`` (optionally of one split)."""
-    store = _open_db(db)
-    out = []
-    for e in store.videos(split):
-        synth = e.extra.get("synth", {}) if isinstance(e.extra, dict) else {}
-        if isinstance(synth, dict) and synth.get("camera") == "still" and e.frames > 0:
-            out.append((e.id, 0, e.frames - 1))
-    return out
-
-
-def split_segments(segments: list[Segment], val_fraction: float) -> tuple[list[Segment], list[Segment]]:
-    """Hold out the last ``val_fraction`` of each segment's frames for validation (a temporal split).
-
-    A segment too short to give both parts at least 2 frames stays whole in the training set; if that leaves
-    no validation frames at all (and ``val_fraction > 0``), the tail of the longest segment is held out anyway.
-    """
-    if not 0.0 <= val_fraction < 1.0:
-        raise ValueError(f"val_fraction must be in [0, 1), got {val_fraction}")
-    train, val = [], []
-    for v, s, e in segments:
-        n = e - s + 1
-        k = int(round(n * val_fraction))
-        if val_fraction > 0 and k >= 2 and n - k >= 2:
-            train.append((v, s, e - k))
-            val.append((v, e - k + 1, e))
-        else:
-            train.append((v, s, e))
-    if val_fraction > 0 and not val and segments:
-        i = max(range(len(segments)), key=lambda j: segments[j][2] - segments[j][1])
-        v, s, e = segments[i]
-        n = e - s + 1
-        k = max(1, min(n - 1, int(math.ceil(n * val_fraction)))) if n > 1 else 0
-        if k:
-            train[i] = (v, s, e - k)
-            val.append((v, e - k + 1, e))
-        else:
-            val.append((v, s, e))
-    return train, val
-
-
-# ------------------------------------------------------------------------------------------------ dataset
-class StillPairDataset(torch.utils.data.Dataset):
-    """uint8 frame pairs ``(2, 3, H, W)`` from still-camera segments of a frame store.
-
-    Item ``key`` (any non-negative int) is a deterministic function of ``(seed, key)``: a segment chosen in
-    proportion to its length, a first frame, a gap of ``1..max_gap`` frames (within the segment; 0 for a
-    one-frame segment) and a random order of the two. ``len()`` is the number of frames in the segments;
-    :class:`PairSampler` draws fresh keys each epoch. The store is reopened in each worker process.
-
-    Args:
-        db: frame store or its path.
-        segments: ``(video, start, end)`` with ``end`` inclusive (checked against the store).
-        max_gap: the two frames are at most this many frames apart (the paper samples within 25 frames).
-        seed: dataset seed.
-    """
-
-    def __init__(self, db: FrameStore | str | os.PathLike, segments: list[Segment], *, max_gap: int = 25,
-                 seed: int = 0):
-        self.db = _open_db(db)
-        self.segments = validate_segments(self.db, segments)
-        if not self.segments:
-            raise EndomotionError("no still segments to sample training pairs from")
-        if max_gap < 1:
-            raise ValueError(f"max_gap must be >= 1, got {max_gap}")
-        self.max_gap = int(max_gap)
-        self.seed = int(seed)
-        self._lengths = np.array([e - s + 1 for _, s, e in self.segments], dtype=np.int64)
-        self._cum = np.cumsum(self._lengths)
-
-    def __len__(self) -> int:
-        return int(self._cum[-1])
-
-    def pair_indices(self, key: int) -> tuple[str, int, int]:
-        """``(video, frame_1, frame_2)`` of item ``key``."""
-        rng = np.random.default_rng([self.seed, int(key)])
-        pos = int(rng.integers(0, self._cum[-1]))
-        i = int(np.searchsorted(self._cum, pos, side="right"))
-        video, s, e = self.segments[i]
-        n = e - s + 1
-        gmax = min(self.max_gap, n - 1)
-        gap = int(rng.integers(1, gmax + 1)) if gmax >= 1 else 0
-        first = s + int(rng.integers(0, n - gap))
-        f1, f2 = first, first + gap
-        if rng.random() < 0.5:
-            f1, f2 = f2, f1
-        return video, f1, f2
-
-    def __getitem__(self, key: int) -> Tensor:
-        video, f1, f2 = self.pair_indices(int(key))
-        frames = self.db.read(video, [f1, f2])                      # (2, H, W, 3) uint8
-        return torch.from_numpy(np.ascontiguousarray(frames.transpose(0, 3, 1, 2)))
-
-
-class PairSampler(torch.utils.data.Sampler):
-    """Yields ``num_samples`` random dataset keys per epoch, a function of ``(seed, epoch, rank)``.
-
-    Each rank of a distributed run gets its own keys (pass ``rank``/``world_size``); ``set_epoch`` (called by
-    Lightning) changes the draw, ``fixed=True`` keeps the same keys every epoch (validation).
-    """
-
-    def __init__(self, num_samples: int, *, seed: int = 0, rank: int = 0, world_size: int = 1, fixed: bool = False):
-        self.num_samples = int(num_samples)
-        self.seed, self.rank, self.world_size = int(seed), int(rank), int(world_size)
-        self.fixed = bool(fixed)
-        self.epoch = 0
-
-    def set_epoch(self, epoch: int) -> None:
-        self.epoch = int(epoch)
-
-    def __len__(self) -> int:
-        return self.num_samples
-
-    def __iter__(self):
-        epoch = 0 if self.fixed else self.epoch
-        rng = np.random.default_rng([self.seed, epoch, self.rank, self.world_size])
-        return iter(rng.integers(0, 2**62, size=self.num_samples).tolist())

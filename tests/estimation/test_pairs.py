@@ -1,66 +1,25 @@
-"""Synthetic homography pairs: exactness of the target motion, rejection sampling, augmentation, datasets."""
+"""Synthetic homography pairs: exactness of the target motion, rejection sampling, augmentation."""
 
 from __future__ import annotations
-
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
 
-from endomotion.errors import EndomotionError
-from endomotion.estimation.homography_data import (
-    PairSampler,
+from endomotion.estimation.pairs import (
     PairSynthesisConfig,
     PhotometricConfig,
     ShadingConfig,
-    StillPairDataset,
     apply_photometric,
     make_batch,
-    read_segments_csv,
     sample_photometric,
     sample_quads,
     sample_shading,
-    split_segments,
-    still_segments_from_db,
-    validate_segments,
 )
 from endomotion.geometry import duv_to_homography, image_corners, invert_duv, warp_to_reference
-from endomotion.io.store import FrameStore, FrameWriter, VideoEntry
 
-SHARED_DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
-
-
-def smooth_frames(n: int, size=(240, 320), seed: int = 0) -> np.ndarray:
-    """Random smooth uint8 RGB frames (T, H, W, 3)."""
-    g = torch.Generator().manual_seed(seed)
-    low = torch.rand(n, 3, 6, 8, generator=g)
-    img = F.interpolate(low, size=size, mode="bicubic", align_corners=False).clamp(0, 1)
-    return (img * 255).round().to(torch.uint8).permute(0, 2, 3, 1).numpy().copy()
-
-
-def scene_frames(n: int = 20) -> np.ndarray:
-    p = SHARED_DATA / "endo_crops_240x320.npy"
-    if p.is_file():
-        return np.load(p)[:n]
-    return smooth_frames(n)
-
-
-def make_db(root: Path, videos: dict[str, tuple[np.ndarray, dict]]) -> Path:
-    """A frame store with ``{id: (frames, extra)}``."""
-    entries = []
-    for vid, (frames, extra) in videos.items():
-        with FrameWriter(root / "frames" / f"{vid}.jpgs") as w:
-            for f in frames:
-                w.append(f)
-        entries.append(VideoEntry(vid, "", 25.0, len(frames), extra=extra))
-    FrameStore.write_manifest(root, entries)
-    return root
-
-
-def to_tensor(frames: np.ndarray) -> torch.Tensor:
-    return torch.from_numpy(frames).permute(0, 3, 1, 2).contiguous()
+from .scenes import scene_frames, smooth_frames, to_tensor
 
 
 def ramp_canvas(n: int, canvas: tuple[int, int]) -> torch.Tensor:
@@ -282,84 +241,3 @@ def test_flips_apply_to_both_frames():
     gx = (a[:, 0, :, -1] - a[:, 0, :, 0]).mean(dim=1)              # x ramp decreases where flipped
     gy = (a[:, 1, -1, :] - a[:, 1, 0, :]).mean(dim=1)
     assert torch.equal(gx < 0, p["hflip"]) and torch.equal(gy < 0, p["vflip"])
-
-
-# ------------------------------------------------------------------------------------------------ datasets
-@pytest.fixture()
-def db(tmp_path):
-    frames = scene_frames(20)
-    other = smooth_frames(6, seed=1)
-    return make_db(tmp_path / "db", {"still_a": (frames, {"synth": {"camera": "still"}}),
-                                     "moving": (other, {"synth": {"camera": "policy"}})})
-
-
-def test_still_pair_dataset_and_sampler(db):
-    segs = [("still_a", 2, 15)]
-    ds = StillPairDataset(db, segs, max_gap=5, seed=3)
-    assert len(ds) == 14
-    item = ds[123]
-    assert item.shape == (2, 3, 240, 320) and item.dtype == torch.uint8
-    assert torch.equal(item, ds[123])                              # deterministic per key
-    pairs = [ds.pair_indices(k) for k in range(300)]
-    assert all(v == "still_a" and 2 <= f1 <= 15 and 2 <= f2 <= 15 and 1 <= abs(f1 - f2) <= 5 for v, f1, f2 in pairs)
-    assert any(f1 > f2 for _, f1, f2 in pairs) and any(f1 < f2 for _, f1, f2 in pairs)   # both orders
-    store = FrameStore(db)
-    v, f1, f2 = ds.pair_indices(7)
-    assert torch.equal(ds[7], torch.from_numpy(store.read(v, [f1, f2])).permute(0, 3, 1, 2))
-
-    s = PairSampler(10, seed=1)
-    k0 = list(s)
-    assert len(k0) == 10 and k0 == list(s)
-    s.set_epoch(1)
-    assert list(s) != k0
-    fixed = PairSampler(10, seed=1, fixed=True)
-    fixed.set_epoch(5)
-    assert list(fixed) == k0
-    assert list(PairSampler(10, seed=1, rank=1, world_size=2)) != list(PairSampler(10, seed=1, rank=0, world_size=2))
-
-    loader = torch.utils.data.DataLoader(ds, batch_size=4, sampler=PairSampler(8, seed=0))
-    batch = next(iter(loader))
-    assert batch.shape == (4, 2, 3, 240, 320)
-
-
-def test_one_frame_segment_gives_a_static_pair(db):
-    ds = StillPairDataset(db, [("still_a", 4, 4)])
-    v, f1, f2 = ds.pair_indices(0)
-    assert f1 == f2 == 4
-
-
-def test_segments_from_db_and_csv(db, tmp_path):
-    assert still_segments_from_db(db) == [("still_a", 0, 19)]
-    assert still_segments_from_db(db, split="test") == []
-    csv = tmp_path / "segs.csv"
-    csv.write_text("video,start_frame,end_frame,note\nstill_a,0,9,x\nmoving,1,5,y\n")
-    assert read_segments_csv(csv, db) == [("still_a", 0, 9), ("moving", 1, 5)]
-    assert read_segments_csv(csv) == [("still_a", 0, 9), ("moving", 1, 5)]
-
-    bad = {
-        "missing": None,
-        "cols": "video,start\nstill_a,0\n",
-        "int": "video,start_frame,end_frame\nstill_a,zero,9\n",
-        "video": "video,start_frame,end_frame\nnope,0,9\n",
-        "range": "video,start_frame,end_frame\nstill_a,0,20\n",
-        "order": "video,start_frame,end_frame\nstill_a,9,3\n",
-    }
-    for name, text in bad.items():
-        p = tmp_path / f"{name}.csv"
-        if text is not None:
-            p.write_text(text)
-        with pytest.raises(EndomotionError) as e:
-            read_segments_csv(p, db)
-        assert "\n" not in str(e.value)
-    with pytest.raises(EndomotionError):
-        validate_segments(db, [("still_a", -1, 3)])
-    with pytest.raises(EndomotionError):
-        StillPairDataset(db, [])
-
-
-def test_split_segments():
-    tr, va = split_segments([("a", 0, 99), ("b", 0, 2)], 0.1)
-    assert tr == [("a", 0, 89), ("b", 0, 2)] and va == [("a", 90, 99)]
-    tr, va = split_segments([("a", 0, 9)], 0.1)                   # too short for a split: the tail anyway
-    assert tr == [("a", 0, 8)] and va == [("a", 9, 9)]
-    assert split_segments([("a", 0, 9)], 0.0) == ([("a", 0, 9)], [])
