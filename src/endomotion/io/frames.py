@@ -30,8 +30,8 @@ def frames_to_tensor(frames: np.ndarray, *, dtype: torch.dtype | None = None,
 
     Args:
         frames: ``(T, H, W, 3)`` or ``(H, W, 3)`` array, uint8 (0..255) or float (already in [0, 1]).
-        dtype: a floating dtype (default float32): uint8 values are divided by 255 (``x.float() / 255``, float32 exactly as
-            ``torch.from_numpy(x).permute(0, 3, 1, 2).float() / 255``); ``torch.uint8``: the values unchanged
+        dtype: a floating dtype (default float32): uint8 values are divided by 255, bit for bit as
+            ``torch.from_numpy(x).permute(0, 3, 1, 2).float() / 255``; ``torch.uint8``: the values unchanged
             (what data-loader workers send, a quarter of the bytes).
         device: where the tensor goes (converted on the CPU first, so values do not depend on the device).
 
