@@ -2,18 +2,18 @@
 
 from __future__ import annotations
 
+import kornia
 import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
 
 from endomotion.estimation.pairs import (
+    PairPhotometricConfig,
     PairSynthesisConfig,
-    PhotometricConfig,
     ShadingConfig,
-    apply_photometric,
+    apply_pair_photometric,
     make_batch,
-    sample_photometric,
     sample_quads,
     sample_shading,
 )
@@ -198,38 +198,83 @@ def test_camera_shading_multiplies_both_frames_by_one_field():
     assert 0.2 < shaded < 0.4
 
 
-def test_photometric_parameters_are_shared_by_both_frames_of_a_pair():
+def test_photometric_change_is_shared_by_both_frames_of_a_pair():
     frames = to_tensor(scene_frames(4))
-    photo = PhotometricConfig(brightness=0.2, contrast=0.3, saturation=0.3, hue=0.05, noise=0.0)
+    photo = PairPhotometricConfig(brightness=0.2, contrast=0.3, saturation=0.3, hue=0.05, noise_p=0.0)
     cfg = PairSynthesisConfig(out_size=(60, 80), rho=0.0, photometric=photo)   # no motion: same window
     a, b, duv, p = make_batch(frames, frames, torch.Generator().manual_seed(2), cfg, return_params=True)
-    assert torch.equal(duv, torch.zeros_like(duv))
+    assert torch.equal(duv, torch.zeros_like(duv)) and p["photometric"] is photo
     assert torch.allclose(a, b, atol=1e-6)                        # identical change on both frames
     plain = make_batch(frames, frames, torch.Generator().manual_seed(2),
                        PairSynthesisConfig(out_size=(60, 80), rho=0.0, photometric=None))[0]
     assert (a - plain).abs().mean() > 0.01                       # and the change did happen
-    for k in ("brightness", "contrast", "saturation", "hue", "noise"):
-        assert p["photometric"][k].shape == (4,)
-        assert p["photometric"][k].unique().numel() == 4 or k == "noise"   # one draw per pair
+    # one draw per pair: the same frame in every pair changes differently from pair to pair
+    same = frames[:1].expand(4, -1, -1, -1)
+    cfg0 = PairSynthesisConfig(out_size=(60, 80), rho=0.0, hflip=0, vflip=0, photometric=photo)
+    x = make_batch(same, same, torch.Generator().manual_seed(3), cfg0)[0]
+    assert min((x[i] - x[j]).abs().mean() for i in range(4) for j in range(i)) > 1e-3
     # noise: same sigma, independent realisations
-    noisy = PairSynthesisConfig(out_size=(60, 80), rho=0.0, photometric=PhotometricConfig(0, 0, 0, 0, 0.05))
+    noisy = PairSynthesisConfig(out_size=(60, 80), rho=0.0,
+                                photometric=PairPhotometricConfig(p=0.0, noise_std=0.05, noise_p=1.0))
     a2, b2, _ = make_batch(frames, frames, torch.Generator().manual_seed(2), noisy)
     d = (a2 - b2).abs().mean()
     assert 0.001 < d < 0.1
+    inner = (slice(None), slice(None), slice(5, -5), slice(5, -5))   # away from clamping at 0/1 ...
+    assert 0.04 < (a2 - plain)[inner].std() < 0.06                    # ... sigma as asked
 
 
-def test_apply_photometric_identity_and_ranges():
+def test_pair_photometric_identity_and_ranges():
     x = to_tensor(scene_frames(2)).float() / 255
-    ident = {"brightness": torch.zeros(2), "contrast": torch.ones(2), "saturation": torch.ones(2),
-             "hue": torch.zeros(2), "noise": torch.zeros(2)}
-    assert torch.allclose(apply_photometric(x, ident), x, atol=1e-5)
-    gray = dict(ident, saturation=torch.zeros(2))
-    y = apply_photometric(x, gray)
-    assert (y.std(dim=1) < 1e-4).all()                              # saturation 0 gives gray
-    p = sample_photometric(1000, PhotometricConfig(0.1, 0.2, 0.3, 0.25, 0.02), torch.Generator().manual_seed(0))
-    assert p["brightness"].abs().max() <= 0.1 and (p["contrast"] - 1).abs().max() <= 0.2
-    assert (p["saturation"] - 1).abs().max() <= 0.3 and p["hue"].abs().max() <= 0.25 * 2 * np.pi + 1e-6
-    assert p["noise"].min() >= 0 and p["noise"].max() <= 0.02
+    g = torch.Generator().manual_seed(0)
+    off = PairPhotometricConfig(brightness=0.0, contrast=0.0, saturation=0.0, hue=0.0, noise_p=0.0)
+    a, b = apply_pair_photometric(x, x.flip(0), off, g)
+    assert torch.allclose(a, x, atol=1e-5) and torch.allclose(b, x.flip(0), atol=1e-5)
+    # brightness is kornia ColorJitter's factor in [1 - b, 1 + b] (on a flat grey: 0.5 * factor)
+    grey = torch.full((400, 3, 4, 4), 0.5)
+    bright = PairPhotometricConfig(brightness=0.2, contrast=0.0, saturation=0.0, hue=0.0, noise_p=0.0)
+    y = apply_pair_photometric(grey, grey, bright, g)[0][:, 0, 0, 0]
+    assert (y >= 0.4 - 1e-6).all() and (y <= 0.6 + 1e-6).all() and y.min() < 0.42 and y.max() > 0.58
+    # hue in turns: a shift of at most h turns (h * 2 pi in HSV), and the whole range used
+    red = torch.tensor([0.9, 0.2, 0.1]).view(1, 3, 1, 1).expand(400, 3, 4, 4).contiguous()
+    hue = PairPhotometricConfig(brightness=0.0, contrast=0.0, saturation=0.0, hue=0.05, noise_p=0.0)
+    z = apply_pair_photometric(red, red, hue, g)[0]
+    shift = kornia.color.rgb_to_hsv(z)[:, 0, 0, 0] - kornia.color.rgb_to_hsv(red)[:, 0, 0, 0]
+    turns = (torch.remainder(shift + torch.pi, 2 * torch.pi) - torch.pi) / (2 * torch.pi)
+    assert turns.abs().max() <= 0.05 + 1e-4 and turns.abs().max() > 0.045
+    assert PairPhotometricConfig().noise_std == pytest.approx(0.02 / np.sqrt(3))
+
+
+def test_photometric_draws_are_seeded_by_the_generator_and_leave_the_global_rng_alone():
+    frames = to_tensor(scene_frames(3))
+    cfg = PairSynthesisConfig(out_size=(60, 80))
+    torch.manual_seed(0)
+    r1 = make_batch(frames, frames.flip(0), torch.Generator().manual_seed(5), cfg)
+    state = torch.get_rng_state()
+    torch.manual_seed(1)                                              # the global RNG does not matter ...
+    r2 = make_batch(frames, frames.flip(0), torch.Generator().manual_seed(5), cfg)
+    assert all(torch.equal(x, y) for x, y in zip(r1, r2))
+    torch.manual_seed(0)
+    make_batch(frames, frames.flip(0), torch.Generator().manual_seed(5), cfg)
+    assert torch.equal(torch.get_rng_state(), state)                 # ... and is not advanced
+    r3 = make_batch(frames, frames.flip(0), torch.Generator().manual_seed(6), cfg)
+    assert not torch.equal(r1[0], r3[0])
+
+
+def test_geometry_does_not_depend_on_the_photometric_draws():
+    frames = (torch.rand(6, 3, 90, 120, generator=torch.Generator().manual_seed(123)) * 255).to(torch.uint8)
+    geo = dict(out_size=(60, 80), camera_prior=0.5, camera_shading=0.7)
+    runs = [make_batch(frames, frames, torch.Generator().manual_seed(7), PairSynthesisConfig(**geo, photometric=ph),
+                       return_params=True)[2:] for ph in (PairPhotometricConfig(), None)]
+    (d1, p1), (d2, p2) = runs
+    assert torch.equal(d1, d2)
+    assert all(torch.equal(p1[k], p2[k]) for k in ("tl", "delta", "hflip", "vflip", "shading"))
+    # known answers: the geometric draws of the hand-written photometric augmentation's time, bit for bit
+    assert p1["hflip"].tolist() == [False, True, False, False, True, True]
+    assert p1["vflip"].tolist() == [True, False, True, False, False, False]
+    want = torch.tensor([[8.557326316833496, -3.6169800758361816], [-8.24696159362793, 5.394174575805664],
+                         [-9.934415817260742, -9.8467435836792], [4.358405113220215, -10.03520679473877]])
+    assert torch.equal(d1[0], want)
+    assert p1["tl"][0].tolist() == [3.6836932395605118, 12.786106028921985]
 
 
 def test_flips_apply_to_both_frames():
@@ -241,3 +286,16 @@ def test_flips_apply_to_both_frames():
     gx = (a[:, 0, :, -1] - a[:, 0, :, 0]).mean(dim=1)              # x ramp decreases where flipped
     gy = (a[:, 1, -1, :] - a[:, 1, 0, :]).mean(dim=1)
     assert torch.equal(gx < 0, p["hflip"]) and torch.equal(gy < 0, p["vflip"])
+
+
+def test_training_config_takes_the_shared_photometric_config():
+    from endomotion.config import from_dict, to_dict
+    from endomotion.data.augment import PhotometricConfig
+    from endomotion.estimation.train import EstimatorTrainConfig
+
+    cfg = EstimatorTrainConfig()
+    assert isinstance(cfg.synthesis().photometric, PhotometricConfig) and cfg.photometric == PairPhotometricConfig()
+    assert from_dict(EstimatorTrainConfig, {"photometric": None}).synthesis().photometric is None
+    hue = from_dict(EstimatorTrainConfig, {"photometric": {"hue": 0.05}}).photometric
+    assert hue == PairPhotometricConfig(hue=0.05)                      # other fields keep the pair defaults
+    assert from_dict(EstimatorTrainConfig, to_dict(cfg)) == cfg         # checkpoint hyper-parameters round trip

@@ -131,14 +131,18 @@ def conjugate_duv(duv: Tensor, A: Tensor, size: tuple[int, int]) -> Tensor:
 
 
 def build_photometric(config: PhotometricConfig | None = None) -> K.VideoSequential:
-    """kornia ``VideoSequential`` over ``(B, T, C, H, W)`` clips with ``same_on_frame=True``."""
+    """kornia ``VideoSequential`` over ``(B, T, C, H, W)`` clips with ``same_on_frame=True``.
+
+    Steps with probability 0 are left out (kornia still draws their parameters, which costs time: the fog's
+    plasma alone takes longer than the colour jitter).
+    """
     c = config or PhotometricConfig()
     augs = [
-        K.ColorJitter(c.brightness, c.contrast, c.saturation, c.hue, p=c.p),
-        K.RandomGamma(gamma=c.gamma, p=c.gamma_p),
-        K.RandomPlanckianJitter(mode="blackbody", p=c.temperature_p),
-        K.RandomGaussianBlur((5, 5), c.blur_sigma, p=c.blur_p),
-        K.RandomPlasmaBrightness(roughness=(0.1, 0.3), intensity=(0.1, 0.3), p=c.fog_p),
-        K.RandomGaussianNoise(mean=0.0, std=c.noise_std, p=c.noise_p),
+        (c.p, lambda: K.ColorJitter(c.brightness, c.contrast, c.saturation, c.hue, p=c.p)),
+        (c.gamma_p, lambda: K.RandomGamma(gamma=c.gamma, p=c.gamma_p)),
+        (c.temperature_p, lambda: K.RandomPlanckianJitter(mode="blackbody", p=c.temperature_p)),
+        (c.blur_p, lambda: K.RandomGaussianBlur((5, 5), c.blur_sigma, p=c.blur_p)),
+        (c.fog_p, lambda: K.RandomPlasmaBrightness(roughness=(0.1, 0.3), intensity=(0.1, 0.3), p=c.fog_p)),
+        (c.noise_p, lambda: K.RandomGaussianNoise(mean=0.0, std=c.noise_std, p=c.noise_p)),
     ]
-    return K.VideoSequential(*augs, data_format="BTCHW", same_on_frame=True)
+    return K.VideoSequential(*(make() for p, make in augs if p > 0), data_format="BTCHW", same_on_frame=True)

@@ -17,7 +17,12 @@ training pair with a known camera motion:
    camera, as the scope's light fall-off and lens vignetting are in real videos, so the network learns that
    shading which does not move is no evidence against camera motion (without it, a static vignette made the
    network underestimate pans by 15-25 %, docs/estimator.md);
-5. the same photometric change (brightness, contrast, saturation, hue, noise level) is applied to both.
+5. the same photometric change (brightness, contrast, saturation, hue; the shared kornia augmentation of
+   :mod:`endomotion.data.augment`) is applied to both, then Gaussian noise independent in each frame
+   (:func:`apply_pair_photometric`).
+
+Photometric draws come last, from a seed drawn from the generator after every geometric draw, so the geometry
+of a pair (windows, perturbations, flips, shading) does not depend on them.
 
 Generation is batched on the tensors' device (:func:`make_batch`); random numbers come from a caller-owned
 ``torch.Generator``, so a run is reproducible. The uint8 frame pairs come from still-camera segments
@@ -28,22 +33,25 @@ workers; the homographies are made in the training step.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
 
+import kornia.augmentation as K
 import torch
 import torch.nn.functional as F
 from kornia.geometry.transform import get_perspective_transform
 from torch import Tensor
 
 from .. import WORK_SIZE
+from ..data.augment import PhotometricConfig, build_photometric
 from ..geometry import Size, image_corners
 
 __all__ = [
-    "PhotometricConfig",
+    "PairPhotometricConfig",
     "PairSynthesisConfig",
     "sample_quads",
-    "sample_photometric",
-    "apply_photometric",
+    "apply_pair_photometric",
     "ShadingConfig",
     "sample_shading",
     "make_batch",
@@ -52,14 +60,39 @@ __all__ = [
 
 # ------------------------------------------------------------------------------------------------ configs
 @dataclass
-class PhotometricConfig:
-    """Ranges of the photometric augmentation (one draw per pair, applied to both frames)."""
+class PairPhotometricConfig(PhotometricConfig):
+    """The shared photometric augmentation (:class:`~endomotion.data.augment.PhotometricConfig`, kornia) with the
+    defaults of pair synthesis: colour jitter on every pair, noise on every frame, no gamma, colour temperature,
+    blur or fog. Only the defaults differ (a YAML mapping overrides them field by field).
 
-    brightness: float = 0.1   # additive shift, uniform in [-b, b]
-    contrast: float = 0.2     # contrast factor about the per-image mean, uniform in [1-c, 1+c]
-    saturation: float = 0.2   # saturation factor, uniform in [1-s, 1+s]
-    hue: float = 0.02         # hue shift in turns (1 = 360 degrees), uniform in [-h, h]
-    noise: float = 0.02       # Gaussian noise sigma, uniform in [0, noise] (independent noise per frame)
+    The former hand-written augmentation of this module, field by field (its default -> this default):
+
+    * brightness, an additive shift in ``[-b, b]`` (0.1) -> ``brightness`` 0.2, kornia ``ColorJitter``'s
+      multiplicative factor in ``[1 - 0.2, 1 + 0.2]``: the same change at mid-grey (0.5);
+    * contrast, a factor about the image's mean luma in ``[1 - c, 1 + c]`` (0.2) -> ``contrast`` 0.2 (kornia
+      blends with the grayscale mean: the same);
+    * saturation, a blend with the luma ``0.299 R + 0.587 G + 0.114 B`` in ``[1 - s, 1 + s]`` (0.2) ->
+      ``saturation`` 0.2 (the same weights);
+    * hue, a shift in turns in ``[-h, h]`` (0.02) -> ``hue`` 0.02: kornia's hue is in turns as well (it rotates
+      by ``hue * 2 pi`` radians, in HSV rather than YIQ), so the number is unchanged;
+    * noise, sigma uniform in ``[0, n]`` per pair (0.02), independent in each frame -> ``noise_std`` =
+      ``n / sqrt(3)`` (0.0115) on every pair (``noise_p`` 1), independent in each frame: the same mean noise
+      power ``E[sigma^2] = n^2 / 3``.
+
+    The order of brightness, contrast, saturation and hue is kornia's (random per call); it was fixed before.
+    """
+
+    p: float = 1.0                         # colour jitter on every pair
+    brightness: float = 0.2                # multiplicative factor in [1-b, 1+b] (ColorJitter)
+    contrast: float = 0.2                  # blend with the grayscale mean, factor in [1-c, 1+c]
+    saturation: float = 0.2                # blend with the grayscale, factor in [1-s, 1+s]
+    hue: float = 0.02                      # hue shift in turns, uniform in [-h, h]
+    gamma_p: float = 0.0
+    temperature_p: float = 0.0
+    noise_std: float = 0.02 / math.sqrt(3)  # Gaussian noise sigma, independent in each frame (p = noise_p per pair)
+    noise_p: float = 1.0
+    blur_p: float = 0.0
+    fog_p: float = 0.0
 
 
 @dataclass
@@ -88,7 +121,7 @@ class PairSynthesisConfig:
     canvas_scale: float = 408 / 320        # canvas = out_size * canvas_scale (paper: 306x408 for 240x320)
     hflip: float = 0.5                     # probability of a horizontal flip (both frames)
     vflip: float = 0.5                     # probability of a vertical flip (both frames)
-    photometric: PhotometricConfig | None = field(default_factory=PhotometricConfig)  # None: no augmentation
+    photometric: PhotometricConfig | None = field(default_factory=PairPhotometricConfig)  # None: no augmentation
     max_rounds: int = 100                  # rejection-sampling rounds before giving up
     camera_prior: float = 0.0              # fraction of pairs drawn from the camera-motion prior (0: the paper's)
     prior_zoom: float = 0.1                # prior: relative scale change, uniform in [-z, z]
@@ -215,67 +248,48 @@ def _camera_like(m: int, c: int, rel: Tensor, rho_xy: tuple[float, float], zoom:
     return t + s * rel + rot + jit
 
 
-def sample_photometric(n: int, cfg: PhotometricConfig, gen: torch.Generator, *,
-                       device: torch.device | str | None = None) -> dict[str, Tensor]:
-    """One draw of photometric parameters per pair: ``brightness, contrast, saturation, hue, noise`` ``(n,)``.
+@contextmanager
+def _global_rng_seeded(seed: int, device: torch.device) -> Iterator[None]:
+    """Run a block with torch's global RNG (CPU and ``device``'s) seeded with ``seed``, and restore it after."""
+    cuda = [device.index if device.index is not None else torch.cuda.current_device()] if device.type == "cuda" else []
+    with torch.random.fork_rng(devices=cuda):
+        torch.random.default_generator.manual_seed(seed)
+        for i in cuda:
+            torch.cuda.default_generators[i].manual_seed(seed)
+        yield
 
-    ``hue`` is returned in radians.
+
+def apply_pair_photometric(img_a: Tensor, img_b: Tensor, config: PhotometricConfig,
+                           generator: torch.Generator) -> tuple[Tensor, Tensor]:
+    """The shared photometric augmentation on pairs: one draw per pair, the same change on both frames.
+
+    Colour (and gamma, colour temperature, blur, fog where ``config`` enables them) is
+    :func:`~endomotion.data.augment.build_photometric`, kornia's ``VideoSequential(same_on_frame=True)``, on the
+    ``(B, 2, 3, H, W)`` clip of the pairs. Gaussian noise (``noise_std``; applied with ``noise_p`` per pair) is
+    drawn independently for the two frames, as sensor noise is: inside the clip kornia would add one noise image
+    to both frames, a pattern that stays with the camera and so looks like no motion. kornia draws from torch's
+    global RNG; it is seeded with one number drawn from ``generator`` and restored afterwards, so a run stays
+    reproducible and the global RNG is left as it was.
+
+    Args:
+        img_a, img_b: ``(B, 3, H, W)`` float in [0, 1].
+        config: :class:`~endomotion.data.augment.PhotometricConfig` (:class:`PairPhotometricConfig` for the
+            defaults of pair synthesis).
+        generator: ``torch.Generator``; one number is drawn from it.
+
+    Returns:
+        ``(img_a, img_b)``, ``(B, 3, H, W)`` float in [0, 1].
     """
-    device = torch.device(device) if device is not None else gen.device
-
-    def u(lo, hi):
-        return _uniform((n,), gen, device, lo, hi, dtype=torch.float32)
-
-    return {
-        "brightness": u(-cfg.brightness, cfg.brightness),
-        "contrast": u(1.0 - cfg.contrast, 1.0 + cfg.contrast),
-        "saturation": u(1.0 - cfg.saturation, 1.0 + cfg.saturation),
-        "hue": u(-cfg.hue, cfg.hue) * (2.0 * math.pi),
-        "noise": u(0.0, cfg.noise),
-    }
-
-
-_LUMA = (0.299, 0.587, 0.114)
-_RGB_TO_YIQ = ((0.299, 0.587, 0.114), (0.595716, -0.274453, -0.321263), (0.211456, -0.522591, 0.311135))
-
-
-def _colour_matrices(params: dict[str, Tensor], device, dtype) -> Tensor:
-    """Per-image 3x3 RGB matrices for saturation, then hue (a rotation of the chroma plane in YIQ)."""
-    n = params["saturation"].shape[0]
-    w = torch.tensor(_LUMA, device=device, dtype=torch.float64)
-    eye = torch.eye(3, device=device, dtype=torch.float64)
-    s = params["saturation"].to(device, torch.float64).view(n, 1, 1)
-    sat = s * eye + (1 - s) * torch.ones(3, 1, device=device, dtype=torch.float64) * w  # gray + s (x - gray)
-    t = torch.tensor(_RGB_TO_YIQ, device=device, dtype=torch.float64)
-    th = params["hue"].to(device, torch.float64)
-    c, si = torch.cos(th), torch.sin(th)
-    rot = eye.repeat(n, 1, 1)
-    rot[:, 1, 1], rot[:, 1, 2], rot[:, 2, 1], rot[:, 2, 2] = c, -si, si, c
-    hue = torch.linalg.inv(t) @ rot @ t
-    return (hue @ sat).to(dtype)
-
-
-def apply_photometric(img: Tensor, params: dict[str, Tensor], gen: torch.Generator | None = None) -> Tensor:
-    """Apply per-image photometric parameters (from :func:`sample_photometric`) to ``(B, 3, H, W)`` in [0, 1].
-
-    Order: saturation (blend with the luma), hue (rotation of the chroma plane in YIQ space, angle in
-    radians), contrast (about the image's mean luma), brightness (additive), then Gaussian noise of the
-    given sigma (drawn from ``gen``, independently per image; skipped if ``gen`` is None); clamped to [0, 1].
-    The colour steps are linear, so they are applied as one 3x3 matrix per image.
-    """
-    x = img.clamp(0, 1)
-    n = x.shape[0]
-    m = _colour_matrices(params, x.device, x.dtype)
-    x = torch.einsum("bij,bjhw->bihw", m, x)
-    luma = torch.tensor(_LUMA, device=x.device, dtype=x.dtype).view(1, 3, 1, 1)
-    mean = (x * luma).sum(dim=1, keepdim=True).mean(dim=(2, 3), keepdim=True)
-    x = (x - mean) * params["contrast"].to(x).view(n, 1, 1, 1) + mean
-    x = x + params["brightness"].to(x).view(n, 1, 1, 1)
-    if gen is not None:
-        sigma = params["noise"].to(x).view(n, 1, 1, 1)
-        noise = torch.randn(x.shape, generator=gen, device=gen.device, dtype=torch.float32).to(x)
-        x = x + sigma * noise
-    return x.clamp(0, 1)
+    seed = int(torch.randint(0, 2**62, (1,), generator=generator, device=generator.device))
+    clip = torch.stack([img_a, img_b], dim=1)
+    b, t, c, h, w = clip.shape
+    with _global_rng_seeded(seed, clip.device):
+        clip = build_photometric(replace(config, noise_p=0.0))(clip)
+        if config.noise_p > 0 and config.noise_std > 0:   # frames as channels: one gate per pair, noise per frame
+            noise = K.RandomGaussianNoise(mean=0.0, std=config.noise_std, p=config.noise_p)
+            clip = noise(clip.reshape(b, t * c, h, w)).reshape(b, t, c, h, w)
+    clip = clip.clamp(0, 1)
+    return clip[:, 0], clip[:, 1]
 
 
 def sample_shading(n: int, out_size: Size, cfg: ShadingConfig, gen: torch.Generator, *,
@@ -337,7 +351,7 @@ def make_batch(frames_a: Tensor, frames_b: Tensor, generator: torch.Generator,
         generator: ``torch.Generator`` (on any device) for every random draw.
         config: :class:`PairSynthesisConfig` (default: 240x320, rho 48, flips, photometric augmentation).
         return_params: also return a dict of what was drawn (``tl``, ``delta``, ``hflip``, ``vflip``,
-            ``photometric``, ``shading``: the ``(B, 1, h, w)`` fields or None).
+            ``photometric``: the config applied or None, ``shading``: the ``(B, 1, h, w)`` fields or None).
 
     Returns:
         ``(img_a, img_b, duv)``: ``(B, 3, h, w)`` float in [0, 1] at ``config.out_size`` and ``duv``
@@ -386,13 +400,10 @@ def make_batch(frames_a: Tensor, frames_b: Tensor, generator: torch.Generator,
         img_a, img_b = (img_a * field_).clamp(0, 1), (img_b * field_).clamp(0, 1)
         params["shading"] = field_
 
-    # 5. photometric augmentation, one draw per pair
+    # 5. photometric augmentation, one draw per pair, last (the geometry above does not depend on it)
     if cfg.photometric is not None:
-        p = sample_photometric(n, cfg.photometric, generator, device=device)
-        both = {k: torch.cat([v, v]) for k, v in p.items()}
-        ab2 = apply_photometric(torch.cat([img_a, img_b]), both, generator)
-        img_a, img_b = ab2[:n], ab2[n:]
-        params["photometric"] = p
+        img_a, img_b = apply_pair_photometric(img_a, img_b, cfg.photometric, generator)
+        params["photometric"] = cfg.photometric
     duv = delta.to(torch.float32)
     if return_params:
         return img_a, img_b, duv, params

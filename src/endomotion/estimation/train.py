@@ -22,7 +22,7 @@ from __future__ import annotations
 import os
 import shlex
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +36,7 @@ from ..geometry import Size, invert_duv, mean_pairwise_distance
 from ..io.store import FrameStore
 from .deep import AMP_CHOICES, BACKBONES, CONVENTION, HomographyNet, load_weights_into, save_estimator
 from .pair_dataset import PairSampler, StillPairDataset
-from .pairs import PairSynthesisConfig, PhotometricConfig, make_batch
+from .pairs import PairPhotometricConfig, PairSynthesisConfig, make_batch
 from .segments import Segment, read_segments_csv, split_segments, still_segments_from_db, validate_segments
 
 __all__ = ["EstimatorTrainConfig", "estimator_loss", "EstimatorModule", "EstimatorDataModule", "train_estimator",
@@ -74,12 +74,9 @@ class EstimatorTrainConfig:
     w_consistency: float = 0.1                # weight of the forward/backward consistency MPD
     hflip: float = 0.5                        # probability of flipping a pair horizontally
     vflip: float = 0.5                        # probability of flipping a pair vertically
-    photometric: bool = True                  # photometric augmentation (same draw for both frames of a pair)
-    brightness: float = 0.1                   # additive brightness shift range [-b, b]
-    contrast: float = 0.2                     # contrast factor range [1-c, 1+c]
-    saturation: float = 0.2                   # saturation factor range [1-s, 1+s]
-    hue: float = 0.02                         # hue shift range in turns [-h, h]
-    noise: float = 0.02                       # Gaussian noise sigma range [0, noise]
+    # photometric augmentation (kornia, the same draw for both frames of a pair; null: off), as the predictor's
+    # data.augment.PhotometricConfig with the pair defaults of estimation.pairs.PairPhotometricConfig
+    photometric: PairPhotometricConfig | None = field(default_factory=PairPhotometricConfig)
     seed: int = 0                             # seeds Lightning, the pair sampler and the homography generator
     num_workers: int = 4                      # data-loader workers per device (0: load in the main process)
     precision: str = "auto"                   # Lightning precision: "32", "bf16-mixed", "16-mixed"; auto: bf16-mixed on a GPU with bf16, else 32
@@ -117,10 +114,8 @@ class EstimatorTrainConfig:
 
     def synthesis(self) -> PairSynthesisConfig:
         """The :class:`PairSynthesisConfig` of these options."""
-        photo = PhotometricConfig(self.brightness, self.contrast, self.saturation, self.hue, self.noise) \
-            if self.photometric else None
         return PairSynthesisConfig(out_size=tuple(self.input_size), rho=self.rho, canvas_scale=self.canvas_scale,
-                                   hflip=self.hflip, vflip=self.vflip, photometric=photo,
+                                   hflip=self.hflip, vflip=self.vflip, photometric=self.photometric,
                                    camera_prior=self.camera_prior, prior_zoom=self.prior_zoom,
                                    prior_rotate_deg=self.prior_rotate_deg, prior_jitter=self.prior_jitter,
                                    camera_shading=self.camera_shading)
