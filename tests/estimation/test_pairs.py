@@ -1,66 +1,25 @@
-"""Synthetic homography pairs: exactness of the target motion, rejection sampling, augmentation, datasets."""
+"""Synthetic homography pairs: exactness of the target motion, rejection sampling, augmentation."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
+import kornia
 import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
 
-from endomotion.errors import EndomotionError
-from endomotion.estimation.homography_data import (
-    PairSampler,
+from endomotion.estimation.pairs import (
+    PairPhotometricConfig,
     PairSynthesisConfig,
-    PhotometricConfig,
     ShadingConfig,
-    StillPairDataset,
-    apply_photometric,
+    apply_pair_photometric,
     make_batch,
-    read_segments_csv,
-    sample_photometric,
     sample_quads,
     sample_shading,
-    split_segments,
-    still_segments_from_db,
-    validate_segments,
 )
 from endomotion.geometry import duv_to_homography, image_corners, invert_duv, warp_to_reference
-from endomotion.io.store import FrameStore, FrameWriter, VideoEntry
 
-SHARED_DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
-
-
-def smooth_frames(n: int, size=(240, 320), seed: int = 0) -> np.ndarray:
-    """Random smooth uint8 RGB frames (T, H, W, 3)."""
-    g = torch.Generator().manual_seed(seed)
-    low = torch.rand(n, 3, 6, 8, generator=g)
-    img = F.interpolate(low, size=size, mode="bicubic", align_corners=False).clamp(0, 1)
-    return (img * 255).round().to(torch.uint8).permute(0, 2, 3, 1).numpy().copy()
-
-
-def scene_frames(n: int = 20) -> np.ndarray:
-    p = SHARED_DATA / "endo_crops_240x320.npy"
-    if p.is_file():
-        return np.load(p)[:n]
-    return smooth_frames(n)
-
-
-def make_db(root: Path, videos: dict[str, tuple[np.ndarray, dict]]) -> Path:
-    """A frame store with ``{id: (frames, extra)}``."""
-    entries = []
-    for vid, (frames, extra) in videos.items():
-        with FrameWriter(root / "frames" / f"{vid}.jpgs") as w:
-            for f in frames:
-                w.append(f)
-        entries.append(VideoEntry(vid, "", 25.0, len(frames), extra=extra))
-    FrameStore.write_manifest(root, entries)
-    return root
-
-
-def to_tensor(frames: np.ndarray) -> torch.Tensor:
-    return torch.from_numpy(frames).permute(0, 3, 1, 2).contiguous()
+from .scenes import scene_frames, smooth_frames, to_tensor
 
 
 def ramp_canvas(n: int, canvas: tuple[int, int]) -> torch.Tensor:
@@ -239,38 +198,83 @@ def test_camera_shading_multiplies_both_frames_by_one_field():
     assert 0.2 < shaded < 0.4
 
 
-def test_photometric_parameters_are_shared_by_both_frames_of_a_pair():
+def test_photometric_change_is_shared_by_both_frames_of_a_pair():
     frames = to_tensor(scene_frames(4))
-    photo = PhotometricConfig(brightness=0.2, contrast=0.3, saturation=0.3, hue=0.05, noise=0.0)
+    photo = PairPhotometricConfig(brightness=0.2, contrast=0.3, saturation=0.3, hue=0.05, noise_p=0.0)
     cfg = PairSynthesisConfig(out_size=(60, 80), rho=0.0, photometric=photo)   # no motion: same window
     a, b, duv, p = make_batch(frames, frames, torch.Generator().manual_seed(2), cfg, return_params=True)
-    assert torch.equal(duv, torch.zeros_like(duv))
+    assert torch.equal(duv, torch.zeros_like(duv)) and p["photometric"] is photo
     assert torch.allclose(a, b, atol=1e-6)                        # identical change on both frames
     plain = make_batch(frames, frames, torch.Generator().manual_seed(2),
                        PairSynthesisConfig(out_size=(60, 80), rho=0.0, photometric=None))[0]
     assert (a - plain).abs().mean() > 0.01                       # and the change did happen
-    for k in ("brightness", "contrast", "saturation", "hue", "noise"):
-        assert p["photometric"][k].shape == (4,)
-        assert p["photometric"][k].unique().numel() == 4 or k == "noise"   # one draw per pair
+    # one draw per pair: the same frame in every pair changes differently from pair to pair
+    same = frames[:1].expand(4, -1, -1, -1)
+    cfg0 = PairSynthesisConfig(out_size=(60, 80), rho=0.0, hflip=0, vflip=0, photometric=photo)
+    x = make_batch(same, same, torch.Generator().manual_seed(3), cfg0)[0]
+    assert min((x[i] - x[j]).abs().mean() for i in range(4) for j in range(i)) > 1e-3
     # noise: same sigma, independent realisations
-    noisy = PairSynthesisConfig(out_size=(60, 80), rho=0.0, photometric=PhotometricConfig(0, 0, 0, 0, 0.05))
+    noisy = PairSynthesisConfig(out_size=(60, 80), rho=0.0,
+                                photometric=PairPhotometricConfig(p=0.0, noise_std=0.05, noise_p=1.0))
     a2, b2, _ = make_batch(frames, frames, torch.Generator().manual_seed(2), noisy)
     d = (a2 - b2).abs().mean()
     assert 0.001 < d < 0.1
+    inner = (slice(None), slice(None), slice(5, -5), slice(5, -5))   # away from clamping at 0/1 ...
+    assert 0.04 < (a2 - plain)[inner].std() < 0.06                    # ... sigma as asked
 
 
-def test_apply_photometric_identity_and_ranges():
+def test_pair_photometric_identity_and_ranges():
     x = to_tensor(scene_frames(2)).float() / 255
-    ident = {"brightness": torch.zeros(2), "contrast": torch.ones(2), "saturation": torch.ones(2),
-             "hue": torch.zeros(2), "noise": torch.zeros(2)}
-    assert torch.allclose(apply_photometric(x, ident), x, atol=1e-5)
-    gray = dict(ident, saturation=torch.zeros(2))
-    y = apply_photometric(x, gray)
-    assert (y.std(dim=1) < 1e-4).all()                              # saturation 0 gives gray
-    p = sample_photometric(1000, PhotometricConfig(0.1, 0.2, 0.3, 0.25, 0.02), torch.Generator().manual_seed(0))
-    assert p["brightness"].abs().max() <= 0.1 and (p["contrast"] - 1).abs().max() <= 0.2
-    assert (p["saturation"] - 1).abs().max() <= 0.3 and p["hue"].abs().max() <= 0.25 * 2 * np.pi + 1e-6
-    assert p["noise"].min() >= 0 and p["noise"].max() <= 0.02
+    g = torch.Generator().manual_seed(0)
+    off = PairPhotometricConfig(brightness=0.0, contrast=0.0, saturation=0.0, hue=0.0, noise_p=0.0)
+    a, b = apply_pair_photometric(x, x.flip(0), off, g)
+    assert torch.allclose(a, x, atol=1e-5) and torch.allclose(b, x.flip(0), atol=1e-5)
+    # brightness is kornia ColorJitter's factor in [1 - b, 1 + b] (on a flat grey: 0.5 * factor)
+    grey = torch.full((400, 3, 4, 4), 0.5)
+    bright = PairPhotometricConfig(brightness=0.2, contrast=0.0, saturation=0.0, hue=0.0, noise_p=0.0)
+    y = apply_pair_photometric(grey, grey, bright, g)[0][:, 0, 0, 0]
+    assert (y >= 0.4 - 1e-6).all() and (y <= 0.6 + 1e-6).all() and y.min() < 0.42 and y.max() > 0.58
+    # hue in turns: a shift of at most h turns (h * 2 pi in HSV), and the whole range used
+    red = torch.tensor([0.9, 0.2, 0.1]).view(1, 3, 1, 1).expand(400, 3, 4, 4).contiguous()
+    hue = PairPhotometricConfig(brightness=0.0, contrast=0.0, saturation=0.0, hue=0.05, noise_p=0.0)
+    z = apply_pair_photometric(red, red, hue, g)[0]
+    shift = kornia.color.rgb_to_hsv(z)[:, 0, 0, 0] - kornia.color.rgb_to_hsv(red)[:, 0, 0, 0]
+    turns = (torch.remainder(shift + torch.pi, 2 * torch.pi) - torch.pi) / (2 * torch.pi)
+    assert turns.abs().max() <= 0.05 + 1e-4 and turns.abs().max() > 0.045
+    assert PairPhotometricConfig().noise_std == pytest.approx(0.02 / np.sqrt(3))
+
+
+def test_photometric_draws_are_seeded_by_the_generator_and_leave_the_global_rng_alone():
+    frames = to_tensor(scene_frames(3))
+    cfg = PairSynthesisConfig(out_size=(60, 80))
+    torch.manual_seed(0)
+    r1 = make_batch(frames, frames.flip(0), torch.Generator().manual_seed(5), cfg)
+    state = torch.get_rng_state()
+    torch.manual_seed(1)                                              # the global RNG does not matter ...
+    r2 = make_batch(frames, frames.flip(0), torch.Generator().manual_seed(5), cfg)
+    assert all(torch.equal(x, y) for x, y in zip(r1, r2))
+    torch.manual_seed(0)
+    make_batch(frames, frames.flip(0), torch.Generator().manual_seed(5), cfg)
+    assert torch.equal(torch.get_rng_state(), state)                 # ... and is not advanced
+    r3 = make_batch(frames, frames.flip(0), torch.Generator().manual_seed(6), cfg)
+    assert not torch.equal(r1[0], r3[0])
+
+
+def test_geometry_does_not_depend_on_the_photometric_draws():
+    frames = (torch.rand(6, 3, 90, 120, generator=torch.Generator().manual_seed(123)) * 255).to(torch.uint8)
+    geo = dict(out_size=(60, 80), camera_prior=0.5, camera_shading=0.7)
+    runs = [make_batch(frames, frames, torch.Generator().manual_seed(7), PairSynthesisConfig(**geo, photometric=ph),
+                       return_params=True)[2:] for ph in (PairPhotometricConfig(), None)]
+    (d1, p1), (d2, p2) = runs
+    assert torch.equal(d1, d2)
+    assert all(torch.equal(p1[k], p2[k]) for k in ("tl", "delta", "hflip", "vflip", "shading"))
+    # known answers: the geometric draws of the hand-written photometric augmentation's time, bit for bit
+    assert p1["hflip"].tolist() == [False, True, False, False, True, True]
+    assert p1["vflip"].tolist() == [True, False, True, False, False, False]
+    want = torch.tensor([[8.557326316833496, -3.6169800758361816], [-8.24696159362793, 5.394174575805664],
+                         [-9.934415817260742, -9.8467435836792], [4.358405113220215, -10.03520679473877]])
+    assert torch.equal(d1[0], want)
+    assert p1["tl"][0].tolist() == [3.6836932395605118, 12.786106028921985]
 
 
 def test_flips_apply_to_both_frames():
@@ -284,82 +288,14 @@ def test_flips_apply_to_both_frames():
     assert torch.equal(gx < 0, p["hflip"]) and torch.equal(gy < 0, p["vflip"])
 
 
-# ------------------------------------------------------------------------------------------------ datasets
-@pytest.fixture()
-def db(tmp_path):
-    frames = scene_frames(20)
-    other = smooth_frames(6, seed=1)
-    return make_db(tmp_path / "db", {"still_a": (frames, {"synth": {"camera": "still"}}),
-                                     "moving": (other, {"synth": {"camera": "policy"}})})
+def test_training_config_takes_the_shared_photometric_config():
+    from endomotion.config import from_dict, to_dict
+    from endomotion.data.augment import PhotometricConfig
+    from endomotion.estimation.train import EstimatorTrainConfig
 
-
-def test_still_pair_dataset_and_sampler(db):
-    segs = [("still_a", 2, 15)]
-    ds = StillPairDataset(db, segs, max_gap=5, seed=3)
-    assert len(ds) == 14
-    item = ds[123]
-    assert item.shape == (2, 3, 240, 320) and item.dtype == torch.uint8
-    assert torch.equal(item, ds[123])                              # deterministic per key
-    pairs = [ds.pair_indices(k) for k in range(300)]
-    assert all(v == "still_a" and 2 <= f1 <= 15 and 2 <= f2 <= 15 and 1 <= abs(f1 - f2) <= 5 for v, f1, f2 in pairs)
-    assert any(f1 > f2 for _, f1, f2 in pairs) and any(f1 < f2 for _, f1, f2 in pairs)   # both orders
-    store = FrameStore(db)
-    v, f1, f2 = ds.pair_indices(7)
-    assert torch.equal(ds[7], torch.from_numpy(store.read(v, [f1, f2])).permute(0, 3, 1, 2))
-
-    s = PairSampler(10, seed=1)
-    k0 = list(s)
-    assert len(k0) == 10 and k0 == list(s)
-    s.set_epoch(1)
-    assert list(s) != k0
-    fixed = PairSampler(10, seed=1, fixed=True)
-    fixed.set_epoch(5)
-    assert list(fixed) == k0
-    assert list(PairSampler(10, seed=1, rank=1, world_size=2)) != list(PairSampler(10, seed=1, rank=0, world_size=2))
-
-    loader = torch.utils.data.DataLoader(ds, batch_size=4, sampler=PairSampler(8, seed=0))
-    batch = next(iter(loader))
-    assert batch.shape == (4, 2, 3, 240, 320)
-
-
-def test_one_frame_segment_gives_a_static_pair(db):
-    ds = StillPairDataset(db, [("still_a", 4, 4)])
-    v, f1, f2 = ds.pair_indices(0)
-    assert f1 == f2 == 4
-
-
-def test_segments_from_db_and_csv(db, tmp_path):
-    assert still_segments_from_db(db) == [("still_a", 0, 19)]
-    assert still_segments_from_db(db, split="test") == []
-    csv = tmp_path / "segs.csv"
-    csv.write_text("video,start_frame,end_frame,note\nstill_a,0,9,x\nmoving,1,5,y\n")
-    assert read_segments_csv(csv, db) == [("still_a", 0, 9), ("moving", 1, 5)]
-    assert read_segments_csv(csv) == [("still_a", 0, 9), ("moving", 1, 5)]
-
-    bad = {
-        "missing": None,
-        "cols": "video,start\nstill_a,0\n",
-        "int": "video,start_frame,end_frame\nstill_a,zero,9\n",
-        "video": "video,start_frame,end_frame\nnope,0,9\n",
-        "range": "video,start_frame,end_frame\nstill_a,0,20\n",
-        "order": "video,start_frame,end_frame\nstill_a,9,3\n",
-    }
-    for name, text in bad.items():
-        p = tmp_path / f"{name}.csv"
-        if text is not None:
-            p.write_text(text)
-        with pytest.raises(EndomotionError) as e:
-            read_segments_csv(p, db)
-        assert "\n" not in str(e.value)
-    with pytest.raises(EndomotionError):
-        validate_segments(db, [("still_a", -1, 3)])
-    with pytest.raises(EndomotionError):
-        StillPairDataset(db, [])
-
-
-def test_split_segments():
-    tr, va = split_segments([("a", 0, 99), ("b", 0, 2)], 0.1)
-    assert tr == [("a", 0, 89), ("b", 0, 2)] and va == [("a", 90, 99)]
-    tr, va = split_segments([("a", 0, 9)], 0.1)                   # too short for a split: the tail anyway
-    assert tr == [("a", 0, 8)] and va == [("a", 9, 9)]
-    assert split_segments([("a", 0, 9)], 0.0) == ([("a", 0, 9)], [])
+    cfg = EstimatorTrainConfig()
+    assert isinstance(cfg.synthesis().photometric, PhotometricConfig) and cfg.photometric == PairPhotometricConfig()
+    assert from_dict(EstimatorTrainConfig, {"photometric": None}).synthesis().photometric is None
+    hue = from_dict(EstimatorTrainConfig, {"photometric": {"hue": 0.05}}).photometric
+    assert hue == PairPhotometricConfig(hue=0.05)                      # other fields keep the pair defaults
+    assert from_dict(EstimatorTrainConfig, to_dict(cfg)) == cfg         # checkpoint hyper-parameters round trip

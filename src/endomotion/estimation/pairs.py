@@ -17,66 +17,82 @@ training pair with a known camera motion:
    camera, as the scope's light fall-off and lens vignetting are in real videos, so the network learns that
    shading which does not move is no evidence against camera motion (without it, a static vignette made the
    network underestimate pans by 15-25 %, docs/estimator.md);
-5. the same photometric change (brightness, contrast, saturation, hue, noise level) is applied to both.
+5. the same photometric change (brightness, contrast, saturation, hue; the shared kornia augmentation of
+   :mod:`endomotion.data.augment`) is applied to both, then Gaussian noise independent in each frame
+   (:func:`apply_pair_photometric`).
+
+Photometric draws come last, from a seed drawn from the generator after every geometric draw, so the geometry
+of a pair (windows, perturbations, flips, shading) does not depend on them.
 
 Generation is batched on the tensors' device (:func:`make_batch`); random numbers come from a caller-owned
-``torch.Generator``, so a run is reproducible. :class:`StillPairDataset` only reads uint8 frame pairs in
-the data-loader workers; the homographies are made in the training step.
-
-Segments are ``(video, start, end)`` with ``end`` **inclusive** (frame indices of the frame store).
+``torch.Generator``, so a run is reproducible. The uint8 frame pairs come from still-camera segments
+(:mod:`.segments`) through :class:`~endomotion.estimation.pair_dataset.StillPairDataset` in the data-loader
+workers; the homographies are made in the training step.
 """
 
 from __future__ import annotations
 
-import csv
 import math
-import os
-from dataclasses import dataclass, field
-from pathlib import Path
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
 
-import numpy as np
+import kornia.augmentation as K
 import torch
 import torch.nn.functional as F
 from kornia.geometry.transform import get_perspective_transform
 from torch import Tensor
 
 from .. import WORK_SIZE
-from ..errors import EndomotionError
+from ..data.augment import PhotometricConfig, build_photometric
 from ..geometry import Size, image_corners
-from ..io.store import FrameStore
 
 __all__ = [
-    "Segment",
-    "PhotometricConfig",
+    "PairPhotometricConfig",
     "PairSynthesisConfig",
     "sample_quads",
-    "sample_photometric",
-    "apply_photometric",
+    "apply_pair_photometric",
     "ShadingConfig",
     "sample_shading",
     "make_batch",
-    "StillPairDataset",
-    "PairSampler",
-    "read_segments_csv",
-    "validate_segments",
-    "still_segments_from_db",
-    "split_segments",
 ]
-
-Segment = tuple[str, int, int]
-"""``(video, start_frame, end_frame)``, ``end_frame`` inclusive."""
 
 
 # ------------------------------------------------------------------------------------------------ configs
 @dataclass
-class PhotometricConfig:
-    """Ranges of the photometric augmentation (one draw per pair, applied to both frames)."""
+class PairPhotometricConfig(PhotometricConfig):
+    """The shared photometric augmentation (:class:`~endomotion.data.augment.PhotometricConfig`, kornia) with the
+    defaults of pair synthesis: colour jitter on every pair, noise on every frame, no gamma, colour temperature,
+    blur or fog. Only the defaults differ (a YAML mapping overrides them field by field).
 
-    brightness: float = 0.1   # additive shift, uniform in [-b, b]
-    contrast: float = 0.2     # contrast factor about the per-image mean, uniform in [1-c, 1+c]
-    saturation: float = 0.2   # saturation factor, uniform in [1-s, 1+s]
-    hue: float = 0.02         # hue shift in turns (1 = 360 degrees), uniform in [-h, h]
-    noise: float = 0.02       # Gaussian noise sigma, uniform in [0, noise] (independent noise per frame)
+    The former hand-written augmentation of this module, field by field (its default -> this default):
+
+    * brightness, an additive shift in ``[-b, b]`` (0.1) -> ``brightness`` 0.2, kornia ``ColorJitter``'s
+      multiplicative factor in ``[1 - 0.2, 1 + 0.2]``: the same change at mid-grey (0.5);
+    * contrast, a factor about the image's mean luma in ``[1 - c, 1 + c]`` (0.2) -> ``contrast`` 0.2 (kornia
+      blends with the grayscale mean: the same);
+    * saturation, a blend with the luma ``0.299 R + 0.587 G + 0.114 B`` in ``[1 - s, 1 + s]`` (0.2) ->
+      ``saturation`` 0.2 (the same weights);
+    * hue, a shift in turns in ``[-h, h]`` (0.02) -> ``hue`` 0.02: kornia's hue is in turns as well (it rotates
+      by ``hue * 2 pi`` radians, in HSV rather than YIQ), so the number is unchanged;
+    * noise, sigma uniform in ``[0, n]`` per pair (0.02), independent in each frame -> ``noise_std`` =
+      ``n / sqrt(3)`` (0.0115) on every pair (``noise_p`` 1), independent in each frame: the same mean noise
+      power ``E[sigma^2] = n^2 / 3``.
+
+    The order of brightness, contrast, saturation and hue is kornia's (random per call); it was fixed before.
+    """
+
+    p: float = 1.0                         # colour jitter on every pair
+    brightness: float = 0.2                # multiplicative factor in [1-b, 1+b] (ColorJitter)
+    contrast: float = 0.2                  # blend with the grayscale mean, factor in [1-c, 1+c]
+    saturation: float = 0.2                # blend with the grayscale, factor in [1-s, 1+s]
+    hue: float = 0.02                      # hue shift in turns, uniform in [-h, h]
+    gamma_p: float = 0.0
+    temperature_p: float = 0.0
+    noise_std: float = 0.02 / math.sqrt(3)  # Gaussian noise sigma, independent in each frame (p = noise_p per pair)
+    noise_p: float = 1.0
+    blur_p: float = 0.0
+    fog_p: float = 0.0
 
 
 @dataclass
@@ -105,7 +121,7 @@ class PairSynthesisConfig:
     canvas_scale: float = 408 / 320        # canvas = out_size * canvas_scale (paper: 306x408 for 240x320)
     hflip: float = 0.5                     # probability of a horizontal flip (both frames)
     vflip: float = 0.5                     # probability of a vertical flip (both frames)
-    photometric: PhotometricConfig | None = field(default_factory=PhotometricConfig)  # None: no augmentation
+    photometric: PhotometricConfig | None = field(default_factory=PairPhotometricConfig)  # None: no augmentation
     max_rounds: int = 100                  # rejection-sampling rounds before giving up
     camera_prior: float = 0.0              # fraction of pairs drawn from the camera-motion prior (0: the paper's)
     prior_zoom: float = 0.1                # prior: relative scale change, uniform in [-z, z]
@@ -232,67 +248,48 @@ def _camera_like(m: int, c: int, rel: Tensor, rho_xy: tuple[float, float], zoom:
     return t + s * rel + rot + jit
 
 
-def sample_photometric(n: int, cfg: PhotometricConfig, gen: torch.Generator, *,
-                       device: torch.device | str | None = None) -> dict[str, Tensor]:
-    """One draw of photometric parameters per pair: ``brightness, contrast, saturation, hue, noise`` ``(n,)``.
+@contextmanager
+def _global_rng_seeded(seed: int, device: torch.device) -> Iterator[None]:
+    """Run a block with torch's global RNG (CPU and ``device``'s) seeded with ``seed``, and restore it after."""
+    cuda = [device.index if device.index is not None else torch.cuda.current_device()] if device.type == "cuda" else []
+    with torch.random.fork_rng(devices=cuda):
+        torch.random.default_generator.manual_seed(seed)
+        for i in cuda:
+            torch.cuda.default_generators[i].manual_seed(seed)
+        yield
 
-    ``hue`` is returned in radians.
+
+def apply_pair_photometric(img_a: Tensor, img_b: Tensor, config: PhotometricConfig,
+                           generator: torch.Generator) -> tuple[Tensor, Tensor]:
+    """The shared photometric augmentation on pairs: one draw per pair, the same change on both frames.
+
+    Colour (and gamma, colour temperature, blur, fog where ``config`` enables them) is
+    :func:`~endomotion.data.augment.build_photometric`, kornia's ``VideoSequential(same_on_frame=True)``, on the
+    ``(B, 2, 3, H, W)`` clip of the pairs. Gaussian noise (``noise_std``; applied with ``noise_p`` per pair) is
+    drawn independently for the two frames, as sensor noise is: inside the clip kornia would add one noise image
+    to both frames, a pattern that stays with the camera and so looks like no motion. kornia draws from torch's
+    global RNG; it is seeded with one number drawn from ``generator`` and restored afterwards, so a run stays
+    reproducible and the global RNG is left as it was.
+
+    Args:
+        img_a, img_b: ``(B, 3, H, W)`` float in [0, 1].
+        config: :class:`~endomotion.data.augment.PhotometricConfig` (:class:`PairPhotometricConfig` for the
+            defaults of pair synthesis).
+        generator: ``torch.Generator``; one number is drawn from it.
+
+    Returns:
+        ``(img_a, img_b)``, ``(B, 3, H, W)`` float in [0, 1].
     """
-    device = torch.device(device) if device is not None else gen.device
-
-    def u(lo, hi):
-        return _uniform((n,), gen, device, lo, hi, dtype=torch.float32)
-
-    return {
-        "brightness": u(-cfg.brightness, cfg.brightness),
-        "contrast": u(1.0 - cfg.contrast, 1.0 + cfg.contrast),
-        "saturation": u(1.0 - cfg.saturation, 1.0 + cfg.saturation),
-        "hue": u(-cfg.hue, cfg.hue) * (2.0 * math.pi),
-        "noise": u(0.0, cfg.noise),
-    }
-
-
-_LUMA = (0.299, 0.587, 0.114)
-_RGB_TO_YIQ = ((0.299, 0.587, 0.114), (0.595716, -0.274453, -0.321263), (0.211456, -0.522591, 0.311135))
-
-
-def _colour_matrices(params: dict[str, Tensor], device, dtype) -> Tensor:
-    """Per-image 3x3 RGB matrices for saturation, then hue (a rotation of the chroma plane in YIQ)."""
-    n = params["saturation"].shape[0]
-    w = torch.tensor(_LUMA, device=device, dtype=torch.float64)
-    eye = torch.eye(3, device=device, dtype=torch.float64)
-    s = params["saturation"].to(device, torch.float64).view(n, 1, 1)
-    sat = s * eye + (1 - s) * torch.ones(3, 1, device=device, dtype=torch.float64) * w  # gray + s (x - gray)
-    t = torch.tensor(_RGB_TO_YIQ, device=device, dtype=torch.float64)
-    th = params["hue"].to(device, torch.float64)
-    c, si = torch.cos(th), torch.sin(th)
-    rot = eye.repeat(n, 1, 1)
-    rot[:, 1, 1], rot[:, 1, 2], rot[:, 2, 1], rot[:, 2, 2] = c, -si, si, c
-    hue = torch.linalg.inv(t) @ rot @ t
-    return (hue @ sat).to(dtype)
-
-
-def apply_photometric(img: Tensor, params: dict[str, Tensor], gen: torch.Generator | None = None) -> Tensor:
-    """Apply per-image photometric parameters (from :func:`sample_photometric`) to ``(B, 3, H, W)`` in [0, 1].
-
-    Order: saturation (blend with the luma), hue (rotation of the chroma plane in YIQ space, angle in
-    radians), contrast (about the image's mean luma), brightness (additive), then Gaussian noise of the
-    given sigma (drawn from ``gen``, independently per image; skipped if ``gen`` is None); clamped to [0, 1].
-    The colour steps are linear, so they are applied as one 3x3 matrix per image.
-    """
-    x = img.clamp(0, 1)
-    n = x.shape[0]
-    m = _colour_matrices(params, x.device, x.dtype)
-    x = torch.einsum("bij,bjhw->bihw", m, x)
-    luma = torch.tensor(_LUMA, device=x.device, dtype=x.dtype).view(1, 3, 1, 1)
-    mean = (x * luma).sum(dim=1, keepdim=True).mean(dim=(2, 3), keepdim=True)
-    x = (x - mean) * params["contrast"].to(x).view(n, 1, 1, 1) + mean
-    x = x + params["brightness"].to(x).view(n, 1, 1, 1)
-    if gen is not None:
-        sigma = params["noise"].to(x).view(n, 1, 1, 1)
-        noise = torch.randn(x.shape, generator=gen, device=gen.device, dtype=torch.float32).to(x)
-        x = x + sigma * noise
-    return x.clamp(0, 1)
+    seed = int(torch.randint(0, 2**62, (1,), generator=generator, device=generator.device))
+    clip = torch.stack([img_a, img_b], dim=1)
+    b, t, c, h, w = clip.shape
+    with _global_rng_seeded(seed, clip.device):
+        clip = build_photometric(replace(config, noise_p=0.0))(clip)
+        if config.noise_p > 0 and config.noise_std > 0:   # frames as channels: one gate per pair, noise per frame
+            noise = K.RandomGaussianNoise(mean=0.0, std=config.noise_std, p=config.noise_p)
+            clip = noise(clip.reshape(b, t * c, h, w)).reshape(b, t, c, h, w)
+    clip = clip.clamp(0, 1)
+    return clip[:, 0], clip[:, 1]
 
 
 def sample_shading(n: int, out_size: Size, cfg: ShadingConfig, gen: torch.Generator, *,
@@ -354,7 +351,7 @@ def make_batch(frames_a: Tensor, frames_b: Tensor, generator: torch.Generator,
         generator: ``torch.Generator`` (on any device) for every random draw.
         config: :class:`PairSynthesisConfig` (default: 240x320, rho 48, flips, photometric augmentation).
         return_params: also return a dict of what was drawn (``tl``, ``delta``, ``hflip``, ``vflip``,
-            ``photometric``, ``shading``: the ``(B, 1, h, w)`` fields or None).
+            ``photometric``: the config applied or None, ``shading``: the ``(B, 1, h, w)`` fields or None).
 
     Returns:
         ``(img_a, img_b, duv)``: ``(B, 3, h, w)`` float in [0, 1] at ``config.out_size`` and ``duv``
@@ -403,198 +400,11 @@ def make_batch(frames_a: Tensor, frames_b: Tensor, generator: torch.Generator,
         img_a, img_b = (img_a * field_).clamp(0, 1), (img_b * field_).clamp(0, 1)
         params["shading"] = field_
 
-    # 5. photometric augmentation, one draw per pair
+    # 5. photometric augmentation, one draw per pair, last (the geometry above does not depend on it)
     if cfg.photometric is not None:
-        p = sample_photometric(n, cfg.photometric, generator, device=device)
-        both = {k: torch.cat([v, v]) for k, v in p.items()}
-        ab2 = apply_photometric(torch.cat([img_a, img_b]), both, generator)
-        img_a, img_b = ab2[:n], ab2[n:]
-        params["photometric"] = p
+        img_a, img_b = apply_pair_photometric(img_a, img_b, cfg.photometric, generator)
+        params["photometric"] = cfg.photometric
     duv = delta.to(torch.float32)
     if return_params:
         return img_a, img_b, duv, params
     return img_a, img_b, duv
-
-
-# ------------------------------------------------------------------------------------------------ segments
-def _open_db(db: FrameStore | str | os.PathLike) -> FrameStore:
-    return db if isinstance(db, FrameStore) else FrameStore(db)
-
-
-def validate_segments(db: FrameStore | str | os.PathLike, segments, *, where: str = "segments") -> list[Segment]:
-    """Check ``(video, start, end)`` segments against a frame store; return them as a list of tuples.
-
-    Raises:
-        EndomotionError: a video not in the store, ``start > end`` or a frame outside the video.
-    """
-    store = _open_db(db)
-    out: list[Segment] = []
-    for i, seg in enumerate(segments):
-        try:
-            video, start, end = seg
-            start, end = int(start), int(end)
-        except (TypeError, ValueError):
-            raise EndomotionError(f"{where}: segment {i} is not (video, start_frame, end_frame): {seg!r}") from None
-        video = str(video)
-        if video not in store:
-            raise EndomotionError(f"{where}: segment {i}: video {video!r} is not in the database {store.root}")
-        n = store.num_frames(video)
-        if start < 0 or end < start or end >= n:
-            raise EndomotionError(f"{where}: segment {i}: frames {start}..{end} outside {video!r} "
-                                  f"(0..{n - 1}, end inclusive)")
-        out.append((video, start, end))
-    return out
-
-
-def read_segments_csv(path: str | os.PathLike, db: FrameStore | str | os.PathLike | None = None) -> list[Segment]:
-    """Still segments from a CSV with columns ``video,start_frame,end_frame`` (``end_frame`` inclusive).
-
-    Other columns are ignored. With ``db``, segments are checked against the frame store.
-
-    Raises:
-        EndomotionError: missing file, missing columns, non-integer frames, segments outside the database.
-    """
-    p = Path(path)
-    if not p.is_file():
-        raise EndomotionError(f"{p}: no such segments file")
-    need = ("video", "start_frame", "end_frame")
-    with open(p, newline="", encoding="utf-8") as f:
-        reader = csv.DictReader(f)
-        cols = [c.strip() for c in (reader.fieldnames or [])]
-        missing = [c for c in need if c not in cols]
-        if missing:
-            raise EndomotionError(f"{p}: missing column(s) {', '.join(missing)} (need {','.join(need)})")
-        reader.fieldnames = cols
-        segs = []
-        for line, row in enumerate(reader, start=2):
-            try:
-                segs.append((str(row["video"]).strip(), int(str(row["start_frame"]).strip()),
-                             int(str(row["end_frame"]).strip())))
-            except (TypeError, ValueError):
-                raise EndomotionError(f"{p}:{line}: start_frame/end_frame must be integers, got "
-                                      f"{row.get('start_frame')!r}, {row.get('end_frame')!r}") from None
-    if db is not None:
-        return validate_segments(db, segs, where=str(p))
-    for i, (v, s, e) in enumerate(segs):
-        if s < 0 or e < s:
-            raise EndomotionError(f"{p}: segment {i} ({v}): bad frame range {s}..{e}")
-    return segs
-
-
-def still_segments_from_db(db: FrameStore | str | os.PathLike, split: str | None = None) -> list[Segment]:
-    """Whole videos whose manifest entry says ``extra["synth"]["camera"] == "still"`` (optionally of one split)."""
-    store = _open_db(db)
-    out = []
-    for e in store.videos(split):
-        synth = e.extra.get("synth", {}) if isinstance(e.extra, dict) else {}
-        if isinstance(synth, dict) and synth.get("camera") == "still" and e.frames > 0:
-            out.append((e.id, 0, e.frames - 1))
-    return out
-
-
-def split_segments(segments: list[Segment], val_fraction: float) -> tuple[list[Segment], list[Segment]]:
-    """Hold out the last ``val_fraction`` of each segment's frames for validation (a temporal split).
-
-    A segment too short to give both parts at least 2 frames stays whole in the training set; if that leaves
-    no validation frames at all (and ``val_fraction > 0``), the tail of the longest segment is held out anyway.
-    """
-    if not 0.0 <= val_fraction < 1.0:
-        raise ValueError(f"val_fraction must be in [0, 1), got {val_fraction}")
-    train, val = [], []
-    for v, s, e in segments:
-        n = e - s + 1
-        k = int(round(n * val_fraction))
-        if val_fraction > 0 and k >= 2 and n - k >= 2:
-            train.append((v, s, e - k))
-            val.append((v, e - k + 1, e))
-        else:
-            train.append((v, s, e))
-    if val_fraction > 0 and not val and segments:
-        i = max(range(len(segments)), key=lambda j: segments[j][2] - segments[j][1])
-        v, s, e = segments[i]
-        n = e - s + 1
-        k = max(1, min(n - 1, int(math.ceil(n * val_fraction)))) if n > 1 else 0
-        if k:
-            train[i] = (v, s, e - k)
-            val.append((v, e - k + 1, e))
-        else:
-            val.append((v, s, e))
-    return train, val
-
-
-# ------------------------------------------------------------------------------------------------ dataset
-class StillPairDataset(torch.utils.data.Dataset):
-    """uint8 frame pairs ``(2, 3, H, W)`` from still-camera segments of a frame store.
-
-    Item ``key`` (any non-negative int) is a deterministic function of ``(seed, key)``: a segment chosen in
-    proportion to its length, a first frame, a gap of ``1..max_gap`` frames (within the segment; 0 for a
-    one-frame segment) and a random order of the two. ``len()`` is the number of frames in the segments;
-    :class:`PairSampler` draws fresh keys each epoch. The store is reopened in each worker process.
-
-    Args:
-        db: frame store or its path.
-        segments: ``(video, start, end)`` with ``end`` inclusive (checked against the store).
-        max_gap: the two frames are at most this many frames apart (the paper samples within 25 frames).
-        seed: dataset seed.
-    """
-
-    def __init__(self, db: FrameStore | str | os.PathLike, segments: list[Segment], *, max_gap: int = 25,
-                 seed: int = 0):
-        self.db = _open_db(db)
-        self.segments = validate_segments(self.db, segments)
-        if not self.segments:
-            raise EndomotionError("no still segments to sample training pairs from")
-        if max_gap < 1:
-            raise ValueError(f"max_gap must be >= 1, got {max_gap}")
-        self.max_gap = int(max_gap)
-        self.seed = int(seed)
-        self._lengths = np.array([e - s + 1 for _, s, e in self.segments], dtype=np.int64)
-        self._cum = np.cumsum(self._lengths)
-
-    def __len__(self) -> int:
-        return int(self._cum[-1])
-
-    def pair_indices(self, key: int) -> tuple[str, int, int]:
-        """``(video, frame_1, frame_2)`` of item ``key``."""
-        rng = np.random.default_rng([self.seed, int(key)])
-        pos = int(rng.integers(0, self._cum[-1]))
-        i = int(np.searchsorted(self._cum, pos, side="right"))
-        video, s, e = self.segments[i]
-        n = e - s + 1
-        gmax = min(self.max_gap, n - 1)
-        gap = int(rng.integers(1, gmax + 1)) if gmax >= 1 else 0
-        first = s + int(rng.integers(0, n - gap))
-        f1, f2 = first, first + gap
-        if rng.random() < 0.5:
-            f1, f2 = f2, f1
-        return video, f1, f2
-
-    def __getitem__(self, key: int) -> Tensor:
-        video, f1, f2 = self.pair_indices(int(key))
-        frames = self.db.read(video, [f1, f2])                      # (2, H, W, 3) uint8
-        return torch.from_numpy(np.ascontiguousarray(frames.transpose(0, 3, 1, 2)))
-
-
-class PairSampler(torch.utils.data.Sampler):
-    """Yields ``num_samples`` random dataset keys per epoch, a function of ``(seed, epoch, rank)``.
-
-    Each rank of a distributed run gets its own keys (pass ``rank``/``world_size``); ``set_epoch`` (called by
-    Lightning) changes the draw, ``fixed=True`` keeps the same keys every epoch (validation).
-    """
-
-    def __init__(self, num_samples: int, *, seed: int = 0, rank: int = 0, world_size: int = 1, fixed: bool = False):
-        self.num_samples = int(num_samples)
-        self.seed, self.rank, self.world_size = int(seed), int(rank), int(world_size)
-        self.fixed = bool(fixed)
-        self.epoch = 0
-
-    def set_epoch(self, epoch: int) -> None:
-        self.epoch = int(epoch)
-
-    def __len__(self) -> int:
-        return self.num_samples
-
-    def __iter__(self):
-        epoch = 0 if self.fixed else self.epoch
-        rng = np.random.default_rng([self.seed, epoch, self.rank, self.world_size])
-        return iter(rng.integers(0, 2**62, size=self.num_samples).tolist())
