@@ -16,6 +16,7 @@ import numpy as np
 
 from ...errors import ConfigError, VideoError
 from ...fov.crop import Circle, crop_box_for_circle
+from ...io.frames import evenly_spaced
 from ...io.video import VIDEO_SUFFIXES, iter_frames, probe
 from .config import SynthConfig
 
@@ -174,7 +175,7 @@ def _load_texture_images(paths: Sequence[str]) -> list[np.ndarray]:
         elif suf in VIDEO_SUFFIXES:
             try:
                 count = probe(path).frame_count
-                want = set(np.linspace(0, max(0, count - 1), min(12, max(1, count))).round().astype(int).tolist())
+                want = set(evenly_spaced(max(1, count), 12).tolist())
                 for i, fr in enumerate(iter_frames(path, stop=max(want) + 1)):
                     if i in want:
                         out.append(_inner_region(fr))
