@@ -27,16 +27,16 @@ clean:
 	rm -rf demo-run .pytest_cache build src/*.egg-info
 
 # Reproduce the shipped estimator checkpoint (src/endomotion/weights/estimator_default.pt) on a CPU, in three stages:
-# stage 1 (preset estimator_default: rho = 32 px, float32, 600 steps, ~34 min on 2 cores), stage 2 (preset
-# estimator_default_finetune: rho = 48 px + camera-motion prior, bf16 autocast, 3000 steps, ~67 min on 2 cores with
-# AVX512-BF16), stage 3 (preset estimator_default_shading: + camera-fixed shading, 3600 steps, ~80 min).
+# stage 1 (preset estimator/default: rho = 32 px, float32, 600 steps, ~34 min on 2 cores), stage 2 (preset
+# estimator/finetune: rho = 48 px + camera-motion prior, bf16 autocast, 3000 steps, ~67 min on 2 cores with
+# AVX512-BF16), stage 3 (preset estimator/shading: + camera-fixed shading, 3600 steps, ~80 min).
 # The inference settings it recommends (meta "inference": autocast, refinement passes) are in the stage-3 preset.
 ESTDIR := runs/estimator_default_data
 estimator: $(STAMP)
 	$(BIN)/endomotion synth $(ESTDIR)/videos --videos 6 --seconds 20 --seed 7000 --size 640x360 --camera still --prefix still
 	$(BIN)/endomotion synth $(ESTDIR)/videos --videos 4 --seconds 20 --seed 7100 --size 640x360 --camera still --prefix stilltex --texture ../shared/data/endo_crops_240x320.npy
 	$(BIN)/endomotion prepare $(ESTDIR)/videos --out $(ESTDIR)/db --seed 0
-	$(BIN)/endomotion train-estimator $(ESTDIR)/db --preset estimator_default --out runs/estimator_default
-	$(BIN)/endomotion train-estimator $(ESTDIR)/db --preset estimator_default_finetune --set init_weights=runs/estimator_default/estimator.pt --out runs/estimator_default_ft
-	$(BIN)/endomotion train-estimator $(ESTDIR)/db --preset estimator_default_shading --set init_weights=runs/estimator_default_ft/estimator.pt --out runs/estimator_default_sh
+	$(BIN)/endomotion train-estimator $(ESTDIR)/db --preset default --out runs/estimator_default
+	$(BIN)/endomotion train-estimator $(ESTDIR)/db --preset finetune --set init_weights=runs/estimator_default/estimator.pt --out runs/estimator_default_ft
+	$(BIN)/endomotion train-estimator $(ESTDIR)/db --preset shading --set init_weights=runs/estimator_default_ft/estimator.pt --out runs/estimator_default_sh
 	mkdir -p src/endomotion/weights && cp runs/estimator_default_sh/estimator.pt src/endomotion/weights/estimator_default.pt

@@ -166,31 +166,14 @@ def _cuda() -> bool:
     return torch.cuda.is_available()
 
 
-def _overrides(pairs: list[str] | None) -> dict:
-    """``key=value`` pairs (values parsed as YAML: numbers, lists, booleans) -> dict."""
-    import yaml
+def _options(args, cls, namespace: str):
+    """``cls`` from its defaults, the preset (if any), the ``--set`` overrides, then ``--out``."""
+    from .config import load_config, parse_overrides
 
-    out = {}
-    for item in pairs or []:
-        if "=" not in item:
-            raise UsageError(f"--set expects key=value, got {item!r}")
-        k, v = item.split("=", 1)
-        try:
-            out[k.strip()] = yaml.safe_load(v)
-        except yaml.YAMLError:
-            raise UsageError(f"--set {k}: cannot parse value {v!r}") from None
-    return out
-
-
-def _options(args) -> dict:
-    """Preset (if any), then ``--set`` overrides, then ``--out``."""
-    from .config import load_preset
-
-    options = load_preset(args.preset) if args.preset else {}
-    options.update(_overrides(args.set))
+    overrides = parse_overrides(args.set or [])
     if args.out:
-        options["out_dir"] = str(args.out)
-    return options
+        overrides["out_dir"] = str(args.out)
+    return load_config(cls, args.preset, overrides, namespace=namespace)
 
 
 def _command_line() -> str:
@@ -199,18 +182,21 @@ def _command_line() -> str:
 
 def cmd_train_estimator(args) -> int:
     _quiet_lightning()
-    from .estimation.train import train_estimator
+    from .estimation.train import EstimatorTrainConfig, train_estimator
 
-    path = train_estimator(args.db, args.segments, _options(args), command=_command_line())
+    path = train_estimator(args.db, args.segments, _options(args, EstimatorTrainConfig, "estimator"),
+                           command=_command_line())
     print(f"estimator: {path}")
     return 0
 
 
 def cmd_train(args) -> int:
     _quiet_lightning()
+    from .prediction.config import PredictorTrainConfig
     from .prediction.train import train_predictor
 
-    run = train_predictor(args.db, args.motion, _options(args), command=_command_line())
+    run = train_predictor(args.db, args.motion, _options(args, PredictorTrainConfig, "predictor"),
+                          command=_command_line())
     print(f"run: {run}  (predictor: {run / 'predictor.pt'})")
     return 0
 
@@ -424,7 +410,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("db", type=Path)
     s.add_argument("--segments", help="CSV video,start_frame,end_frame of still-camera segments (end inclusive); "
                                       "default: the DB's synthetic --camera still videos")
-    s.add_argument("--preset", help="YAML preset: estimator_default, estimator_paper, or a file")
+    s.add_argument("--preset", help="YAML preset (configs/estimator/): default, finetune, shading, paper, or a file")
     s.add_argument("--set", nargs="+", metavar="KEY=VALUE", help="override options, e.g. epochs=5 backbone=resnet18")
     s.add_argument("--out", type=Path, help="run folder (default: runs/estimator)")
     s.set_defaults(func=cmd_train_estimator)
@@ -433,7 +419,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("db", type=Path)
     s.add_argument("--motion", type=Path, required=True, help="offline motion table of the DB (estimate, step = dn)")
     s.add_argument("--preset", default="cholec80", help="cholec80, heichole, autolaparo, demo, or a YAML file")
-    s.add_argument("--set", nargs="+", metavar="KEY=VALUE", help="override options, e.g. backbone=resnet18 epochs=5")
+    s.add_argument("--set", nargs="+", metavar="KEY=VALUE",
+                   help="override options, e.g. backbone=resnet18 epochs=5 geometric.hflip=0")
     s.add_argument("--out", type=Path, help="run folder (default: runs/predictor)")
     s.set_defaults(func=cmd_train)
 

@@ -134,7 +134,7 @@ def _train(out: Path, motion: Path, quick: bool) -> Path:
     _say(f"[5/7] training the demo predictor (preset demo) -> {run}")
     if (run / "predictor.pt").is_file():
         return run
-    options = load_preset("demo")
+    options = load_preset("demo", namespace="predictor")
     options.update(out_dir=str(run), progress_bar=True)
     if quick:
         options.update(epochs=1, limit_train_batches=2, limit_val_batches=2, recall=4)
