@@ -96,6 +96,11 @@ class TestErrors:
         r = run("estimate", tmp_path, "--estimator", "loftr")
         assert "--weights" in one_line_error(r, 1)
 
+    def test_config_errors_name_the_key(self, tmp_path):
+        r = run("train", tmp_path, "--motion", tmp_path / "m.parquet", "--set", "geometric.hlip=0")
+        assert one_line_error(r, 2).startswith("error: geometric.hlip: unknown option (known: hflip, vflip")
+        assert "unknown preset 'demo'" in one_line_error(run("train-estimator", tmp_path, "--preset", "demo"), 2)
+
     def test_debug_shows_traceback(self, tmp_path):
         r = run("--debug", "fov", tmp_path / "nope.mp4")
         assert r.returncode != 0 and "Traceback" in r.stderr
@@ -118,6 +123,21 @@ class TestWork:
         assert "1 videos, 25 frames" in r.stdout
         r = run("info", tmp_path / "db")
         assert r.returncode == 0 and "synth_000" in r.stdout
+
+    def test_train_config_from_preset_set_and_out(self, tmp_path, monkeypatch):
+        import endomotion.estimation.train as est
+        import endomotion.prediction.train as pred
+
+        seen = {}
+        monkeypatch.setattr(pred, "train_predictor", lambda db, motion, cfg, **kw: seen.setdefault("p", cfg) and db)
+        monkeypatch.setattr(est, "train_estimator", lambda db, segs, cfg, **kw: seen.setdefault("e", cfg) and db)
+        assert main(["train", str(tmp_path), "--motion", "m.parquet", "--preset", "demo", "--set", "geometric.hflip=0",
+                     "geometric={vflip: 0.25}", "--out", str(tmp_path / "run")]) == 0
+        p = seen["p"]
+        assert (p.backbone, p.geometric.hflip, p.geometric.vflip, p.geometric.rotate_p) == ("resnet18", 0.0, 0.25, 0.2)
+        assert p.out_dir == str(tmp_path / "run")
+        assert main(["train-estimator", str(tmp_path), "--preset", "estimator_default_shading", "--set", "seed=9"]) == 0
+        assert (seen["e"].camera_shading, seen["e"].rho, seen["e"].seed) == (0.7, 48.0, 9)
 
     def test_fov_no_circle(self, tmp_path):
         import numpy as np
