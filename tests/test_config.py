@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from endomotion.config import (BASE_KEY, PRESET_ALIASES, deep_merge, from_dict, load_config, load_preset,
+from endomotion.config import (BASE_KEY, NAMESPACES, PRESET_ALIASES, deep_merge, from_dict, load_config, load_preset,
                                parse_overrides, preset_names, to_dict)
 from endomotion.errors import ConfigError
 from endomotion.estimation.train import EstimatorTrainConfig
@@ -15,6 +15,11 @@ from endomotion.prediction.config import PredictorTrainConfig
 # the presets as they were before namespaces and _base_ (src/endomotion/configs/*.yaml at 2d51289), verbatim
 FLAT = json.loads((Path(__file__).parent / "fixtures" / "flat_presets.json").read_text())
 NAMESPACE = {PredictorTrainConfig: "predictor", EstimatorTrainConfig: "estimator"}
+
+
+def test_namespaces_name_their_schemas():
+    assert NAMESPACES == {f"{c.__module__}.{c.__qualname__}": n for c, n in NAMESPACE.items()}
+    assert load_config(EstimatorTrainConfig, "paper").batch_size == 64  # the namespace follows from the class
 
 
 def schema(old_name: str) -> type:

@@ -166,14 +166,14 @@ def _cuda() -> bool:
     return torch.cuda.is_available()
 
 
-def _options(args, cls, namespace: str):
+def _options(args, cls):
     """``cls`` from its defaults, the preset (if any), the ``--set`` overrides, then ``--out``."""
     from .config import load_config, parse_overrides
 
     overrides = parse_overrides(args.set or [])
     if args.out:
         overrides["out_dir"] = str(args.out)
-    return load_config(cls, args.preset, overrides, namespace=namespace)
+    return load_config(cls, args.preset, overrides)
 
 
 def _command_line() -> str:
@@ -184,19 +184,16 @@ def cmd_train_estimator(args) -> int:
     _quiet_lightning()
     from .estimation.train import EstimatorTrainConfig, train_estimator
 
-    path = train_estimator(args.db, args.segments, _options(args, EstimatorTrainConfig, "estimator"),
-                           command=_command_line())
+    path = train_estimator(args.db, args.segments, _options(args, EstimatorTrainConfig), command=_command_line())
     print(f"estimator: {path}")
     return 0
 
 
 def cmd_train(args) -> int:
     _quiet_lightning()
-    from .prediction.config import PredictorTrainConfig
-    from .prediction.train import train_predictor
+    from .prediction.train import PredictorTrainConfig, train_predictor
 
-    run = train_predictor(args.db, args.motion, _options(args, PredictorTrainConfig, "predictor"),
-                          command=_command_line())
+    run = train_predictor(args.db, args.motion, _options(args, PredictorTrainConfig), command=_command_line())
     print(f"run: {run}  (predictor: {run / 'predictor.pt'})")
     return 0
 

@@ -33,12 +33,15 @@ from .errors import ConfigError
 T = TypeVar("T")
 
 __all__ = ["load_yaml", "preset_names", "load_preset", "deep_merge", "parse_overrides", "load_config", "from_dict",
-           "to_dict", "PRESET_ALIASES", "BASE_KEY"]
+           "to_dict", "PRESET_ALIASES", "NAMESPACES", "BASE_KEY"]
 
 BASE_KEY = "_base_"
 # names before the presets had namespaces (the shipped checkpoint's metadata and older docs use them)
 PRESET_ALIASES = {"estimator_default": "estimator/default", "estimator_default_finetune": "estimator/finetune",
                   "estimator_default_shading": "estimator/shading", "estimator_paper": "estimator/paper"}
+# the schema of each namespace's presets (by name: the config modules import this one)
+NAMESPACES = {"endomotion.prediction.config.PredictorTrainConfig": "predictor",
+              "endomotion.estimation.train.EstimatorTrainConfig": "estimator"}
 _SHIPPED = "endomotion.configs"
 _DOTTED = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
 
@@ -190,8 +193,10 @@ def load_config(cls: type[T], preset: str | None = None, overrides: Sequence[str
     """The dataclass ``cls`` from its defaults <- ``preset`` (with its ``_base_`` chain) <- ``overrides``.
 
     ``overrides``: ``name=value`` strings (``--set``; dotted names reach into groups such as ``geometric``)
-    or a mapping (dotted keys allowed). Raises :class:`ConfigError` naming the offending (dotted) key.
+    or a mapping (dotted keys allowed). ``namespace``: where preset names are looked up (default: the one of
+    ``cls`` in :data:`NAMESPACES`). Raises :class:`ConfigError` naming the offending (dotted) key.
     """
+    namespace = namespace or NAMESPACES.get(f"{cls.__module__}.{cls.__qualname__}")
     user = load_preset(preset, namespace=namespace) if preset else {}
     user = deep_merge(user, parse_overrides(overrides or []))
     _check_keys(cls, user)
