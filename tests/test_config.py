@@ -118,7 +118,8 @@ class TestLoadConfig:
         assert same(resolved(EstimatorTrainConfig), to_dict(EstimatorTrainConfig()))
 
     @pytest.mark.parametrize("override, message", [
-        ("geometric.hlip=0", "geometric.hlip: unknown option (known: hflip, vflip, rotate_p, rotate_deg, scale, padding)"),
+        ("geometric.hlip=0",
+         "geometric.hlip: unknown option (known: hflip, vflip, rotate_p, rotate_deg, scale, padding)"),
         ("epoch=3", "epoch: unknown option (known: backbone, input_size,"),
         ("photometric.gama.x=1", "photometric.gama: unknown option (known: p, brightness,"),
         ("epochs.x=1", "epochs.x: epochs is a single value, not a group of options"),
@@ -143,7 +144,8 @@ class TestPresets:
         assert load_preset("autolaparo", namespace="predictor") == load_preset("heichole", namespace="predictor")
         assert load_preset("heichole", namespace="predictor")["num_workers"] == 8  # from cholec80
         sh = load_preset("estimator/shading")
-        assert BASE_KEY not in sh and sh["camera_prior"] == 0.5 and sh["rho"] == 48.0 and sh["lr_step"] == 3  # finetune over default
+        assert BASE_KEY not in sh and sh["camera_prior"] == 0.5 and sh["rho"] == 48.0  # from finetune
+        assert sh["lr_step"] == 3 and sh["db_split"] is None  # from default, under finetune
 
     def test_aliases_and_namespaced_names(self):
         for old, new in PRESET_ALIASES.items():
