@@ -75,7 +75,9 @@ class SequenceGeometric:
     Example:
         >>> aug = SequenceGeometric(GeometricConfig())
         >>> A = aug.sample(4, (240, 320), generator=torch.Generator().manual_seed(0))   # (4, 3, 3)
-        >>> clip_aug = aug.apply(clip, A)      # clip (4, T, 3, 240, 320) float
+        >>> clip = torch.rand(4, 15, 3, 240, 320)                 # (B, T, 3, H, W) float in [0, 1]
+        >>> aug.apply(clip, A).shape
+        torch.Size([4, 15, 3, 240, 320])
     """
 
     def __init__(self, config: GeometricConfig | None = None):

@@ -232,9 +232,13 @@ class FrameStore:
 
     Example:
         >>> db = FrameStore("demo-run/db")                         # doctest: +SKIP
-        >>> clip = db.read("synth_000", [0, 5, 10])                  # uint8 (3, 240, 320, 3)
-        >>> x = db.read_tensor("synth_000", [0, 5, 10])              # float (3, 3, 240, 320) in [0, 1]
-        >>> [v.id for v in db.videos(split="test")]
+        >>> clip = db.read("synth_000", [0, 5, 10])                  # doctest: +SKIP
+        >>> clip.shape, clip.dtype                                   # doctest: +SKIP
+        ((3, 240, 320, 3), dtype('uint8'))
+        >>> db.read_tensor("synth_000", [0, 5, 10]).shape            # doctest: +SKIP
+        torch.Size([3, 3, 240, 320])
+        >>> [v.id for v in db.videos(split="test")]                   # doctest: +SKIP
+        ['synth_004']
     """
 
     def __init__(self, root: str | os.PathLike):
