@@ -29,3 +29,14 @@ class MotionTableError(EndomotionError):
 
 class ConfigError(UsageError):
     """A configuration file or preset is invalid."""
+
+
+class CheckpointError(EndomotionError):
+    """A checkpoint is missing or unreadable, of another kind, format, version or convention, holds pickled
+    objects, or does not fit its network. The message names the file and the field."""
+
+
+def first_line(error: BaseException, limit: int = 160) -> str:
+    """The first non-empty line of ``error``'s message (its type's name if it has none), at most ``limit``
+    characters: for one-line messages that quote a third-party exception."""
+    return (str(error).strip().splitlines() or [type(error).__name__])[0][:limit]

@@ -4,17 +4,14 @@ optionally conditioned on the recall frames' own motions (``history=True``, beyo
 from __future__ import annotations
 
 import torch
-import torchvision
 from torch import Tensor, nn
 
 from .. import WORK_SIZE
 from ..geometry import rescale_duv
+from ..models.resnet import BACKBONES, FEATURES, imagenet_statistics, init_regression_head, resnet_backbone
 
 __all__ = ["MotionPredictor", "BACKBONES", "motion_predictor", "predict"]
 
-BACKBONES = ("resnet18", "resnet34", "resnet50")
-_MEAN = (0.485, 0.456, 0.406)
-_STD = (0.229, 0.224, 0.225)
 HISTORY_UNITS = 16.0  # the history branch reads and writes motions in units of (input width / 16) pixels
 _HIDDEN = 256
 
@@ -38,34 +35,29 @@ class MotionPredictor(nn.Module):
         backbone: ``resnet18`` | ``resnet34`` | ``resnet50`` (``weights=None``: no downloads; the paper started
             from ImageNet weights, which cannot be fetched here).
         recall: N. preview: M. history: condition on the recall motions.
+        fc_init_std: standard deviation of the last layer's weights (bias zero): predictions start near 0.
+
+    Raises:
+        ValueError: unknown ``backbone``.
     """
 
     def __init__(self, backbone: str = "resnet34", recall: int = 14, preview: int = 1, *, history: bool = False,
                  fc_init_std: float = 1e-3):
         super().__init__()
-        if backbone not in BACKBONES:
-            raise ValueError(f"backbone must be one of {', '.join(BACKBONES)}, got {backbone!r}")
         self.backbone_name, self.recall, self.preview = backbone, int(recall), int(preview)
         self.history = bool(history)
-        net = getattr(torchvision.models, backbone)(weights=None)
-        net.conv1 = nn.Conv2d(3 * self.recall, 64, kernel_size=7, stride=2, padding=3, bias=False)
-        nn.init.kaiming_normal_(net.conv1.weight, mode="fan_out", nonlinearity="relu")
-        features = net.fc.in_features
+        # with history the ResNet returns its pooled features and the head below is the last layer
+        self.net = resnet_backbone(backbone, 3 * self.recall, None if self.history else 8 * self.preview,
+                                   fc_init_std=fc_init_std)
         if self.history:
-            net.fc = nn.Identity()
             self.history_net = nn.Sequential(nn.Linear(8 * (self.recall - 1), _HIDDEN), nn.ReLU(inplace=True),
                                              nn.Linear(_HIDDEN, _HIDDEN), nn.ReLU(inplace=True))
-            self.head = nn.Sequential(nn.Linear(features + _HIDDEN, _HIDDEN), nn.ReLU(inplace=True),
+            self.head = nn.Sequential(nn.Linear(FEATURES[backbone] + _HIDDEN, _HIDDEN), nn.ReLU(inplace=True),
                                       nn.Linear(_HIDDEN, 8 * self.preview))
-            last = self.head[-1]
-        else:
-            net.fc = nn.Linear(features, 8 * self.preview)
-            last = net.fc
-        nn.init.normal_(last.weight, std=fc_init_std)
-        nn.init.zeros_(last.bias)
-        self.net = net
-        self.register_buffer("mean", torch.tensor(_MEAN * self.recall).view(1, -1, 1, 1), persistent=False)
-        self.register_buffer("std", torch.tensor(_STD * self.recall).view(1, -1, 1, 1), persistent=False)
+            init_regression_head(self.head[-1], fc_init_std)
+        mean, std = imagenet_statistics(self.recall)
+        self.register_buffer("mean", mean, persistent=False)
+        self.register_buffer("std", std, persistent=False)
 
     def forward(self, clip: Tensor, history: Tensor | None = None) -> Tensor:
         if clip.ndim != 5 or clip.shape[1] != self.recall or clip.shape[2] != 3:

@@ -12,6 +12,7 @@ import torch
 from ..config import from_dict, to_dict
 from ..estimation.train import resolve_precision
 from ..io.atomic import atomic_write_text
+from ..models.checkpoint import load_state_dict_checked, read_checkpoint
 from .checkpoint import save_predictor
 from .config import PredictorTrainConfig
 from .data import SequenceDataModule
@@ -76,12 +77,12 @@ def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: Pr
     trainer.fit(module, datamodule=dm, ckpt_path=str(resume) if resume.is_file() else None)
     if trainer.is_global_zero:
         src = best.best_model_path or str(resume)
-        state = torch.load(src, map_location="cpu", weights_only=False)
-        module.load_state_dict(state["state_dict"], strict=False)
+        sd, state = read_checkpoint(src, "predictor")  # weights_only=True, as every checkpoint read
+        load_state_dict_checked(module.model, sd, src)
         meta = {"dn": cfg.dn, "dc": cfg.dc, "input_size": list(cfg.input_size), "sigma": dm.sigma,
                 "trained_on": str(Path(db).resolve().name), "targets": cfg.targets, "estimator": cfg.estimator,
                 "command": command or " ".join(sys.argv), "best": {"monitor": monitor,
                                                                     "value": float(best.best_model_score or float("nan"))},
-                "epochs": int(state.get("epoch", -1)) + 1}
+                "epochs": int(state["epoch"]) + 1}
         save_predictor(out / "predictor.pt", module.model, meta)
     return out

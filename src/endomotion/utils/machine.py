@@ -1,18 +1,40 @@
-"""One line describing the machine and the library versions, for benchmark tables and reports."""
+"""One line describing the machine and the library versions, for benchmark tables and reports; the CPU's flags."""
 
 from __future__ import annotations
 
+import functools
 import os
 import platform
 import sys
 
 
-def cpu_name() -> str:
+@functools.cache
+def _cpuinfo() -> dict[str, str]:
+    """The fields of Linux ``/proc/cpuinfo``, the first value of each (empty where there is no such file).
+
+    The one reader of that file: :func:`cpu_name` and :func:`cpu_flags` (the estimator's autocast policy,
+    :func:`~endomotion.estimation.deep.precision.cpu_has_native_bf16`) read it from here.
+    """
+    fields: dict[str, str] = {}
     try:
         with open("/proc/cpuinfo") as f:
-            return next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        return platform.processor() or platform.machine()
+            for line in f:
+                key, sep, value = line.partition(":")
+                if sep:
+                    fields.setdefault(key.strip(), value.strip())
+    except OSError:
+        pass
+    return fields
+
+
+def cpu_name() -> str:
+    """The CPU's model name (``/proc/cpuinfo``), else what :mod:`platform` knows."""
+    return _cpuinfo().get("model name") or platform.processor() or platform.machine()
+
+
+def cpu_flags() -> frozenset[str]:
+    """The CPU's feature flags (``/proc/cpuinfo``'s ``flags``; empty where unknown)."""
+    return frozenset(_cpuinfo().get("flags", "").split())
 
 
 def machine_line() -> str:
