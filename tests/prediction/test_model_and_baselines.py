@@ -162,3 +162,22 @@ class TestCheckpoint:
             load_predictor(tmp_path / "p5.pt")
         with pytest.raises(EndomotionError, match="no such"):
             load_predictor(tmp_path / "none.pt")
+
+    def test_version_is_checked(self, tmp_path):
+        save_predictor(tmp_path / "p.pt", MotionPredictor("resnet18", recall=4), {})
+        ck = torch.load(tmp_path / "p.pt", weights_only=True)
+        ck["version"] = 2
+        torch.save(ck, tmp_path / "v2.pt")
+        with pytest.raises(EndomotionError, match=r"v2\.pt: field 'version' is 2, this library reads 1"):
+            load_predictor(tmp_path / "v2.pt")
+
+    def test_lightning_checkpoint(self, tmp_path):
+        m = MotionPredictor("resnet18", recall=4, preview=2, history=True)
+        cfg = {"backbone": "resnet18", "recall": 4, "preview": 2, "dn": 2, "history": True, "input_size": [48, 64]}
+        torch.save({"epoch": 0, "state_dict": {f"model.{k}": v for k, v in m.state_dict().items()},
+                    "hyper_parameters": {"config": cfg, "sigma": 2.0}}, tmp_path / "last.ckpt")
+        m2, meta = load_predictor(tmp_path / "last.ckpt")
+        assert meta["sigma"] == 2.0 and meta["resolution"] == "240x320" and m2.history and m2.preview == 2
+        x, h = torch.rand(1, 4, 3, 48, 64), torch.randn(1, 3, 4, 2)
+        with torch.no_grad():
+            assert torch.allclose(m.eval()(x, h), m2(x, h))
