@@ -24,11 +24,6 @@ from endomotion.models.checkpoint import (
 )
 
 
-def small_net() -> nn.Module:
-    torch.manual_seed(0)
-    return nn.Sequential(nn.Conv2d(3, 4, 3), nn.BatchNorm2d(4), nn.Flatten(), nn.LazyLinear(2)).eval()
-
-
 def tiny() -> nn.Module:
     torch.manual_seed(0)
     return nn.Sequential(nn.Linear(4, 3), nn.ReLU(), nn.Linear(3, 2))
@@ -44,8 +39,8 @@ def one_line_error(path: Path, kind: str = "estimator") -> str:
 
 def lightning(sd: dict, config: dict, **hp) -> dict:
     """What Lightning writes for our modules: weights prefixed ``model.``, plain hyper-parameters, loop state."""
-    return {"epoch": 4, "global_step": 40, "pytorch-lightning_version": "2.5", "state_dict": {f"model.{k}": v for k, v in sd.items()},
-            "hyper_parameters": {"config": config, **hp}, "optimizer_states": [], "lr_schedulers": []}
+    return {"epoch": 4, "global_step": 40, "pytorch-lightning_version": "2.5",
+            "state_dict": {f"model.{k}": v for k, v in sd.items()}, "hyper_parameters": {"config": config, **hp}, "optimizer_states": [], "lr_schedulers": []}
 
 
 class TestRoundTrip:
@@ -91,7 +86,8 @@ class TestErrors:
 
     def test_unknown_format_names_the_field(self, tmp_path):
         torch.save({"format": "something-else", "version": 1, "state_dict": {}}, tmp_path / "f.pt")
-        assert "field 'format' is 'something-else', this library reads 'endomotion-estimator'" in one_line_error(tmp_path / "f.pt")
+        msg = one_line_error(tmp_path / "f.pt")
+        assert "field 'format' is 'something-else', this library reads 'endomotion-estimator'" in msg, msg
 
     def test_wrong_kind_says_where_it_goes(self, tmp_path):
         save_checkpoint(tmp_path / "p.pt", "predictor", tiny().state_dict(), {})

@@ -55,7 +55,8 @@ class TestResnetBackbone:
         c, r = net.conv1, ref.conv1
         assert isinstance(net, torchvision.models.ResNet)
         assert c.in_channels == 12 and c.bias is None
-        assert (c.out_channels, c.kernel_size, c.stride, c.padding) == (r.out_channels, r.kernel_size, r.stride, r.padding)
+        assert (c.out_channels, c.kernel_size, c.stride, c.padding) == \
+            (r.out_channels, r.kernel_size, r.stride, r.padding)
         assert net.fc.in_features == FEATURES[name] == ref.fc.in_features and net.fc.out_features == 16
         assert torch.count_nonzero(net.fc.bias) == 0 and net.fc.weight.std() < 2e-3
         with torch.no_grad():

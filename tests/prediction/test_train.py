@@ -55,8 +55,8 @@ class TestTrain:
         straight = train_predictor(pred_db, pred_db / "truth.parquet", cfg(tmp_path / "a", epochs=2, **base))
         train_predictor(pred_db, pred_db / "truth.parquet", cfg(tmp_path / "b", epochs=1, **base))
         resumed = train_predictor(pred_db, pred_db / "truth.parquet", cfg(tmp_path / "b", epochs=2, **base))
-        a = torch.load(straight / "checkpoints" / "last.ckpt", weights_only=False)
-        b = torch.load(resumed / "checkpoints" / "last.ckpt", weights_only=False)
+        a = torch.load(straight / "checkpoints" / "last.ckpt", weights_only=True)   # plain data
+        b = torch.load(resumed / "checkpoints" / "last.ckpt", weights_only=True)
         assert a["epoch"] == b["epoch"] == 1
         for k, v in a["state_dict"].items():
             torch.testing.assert_close(v, b["state_dict"][k], atol=1e-5, rtol=1e-4)

@@ -102,10 +102,10 @@ def plain(v: Any) -> Any:
         return str(v)
     if isinstance(v, Tensor):
         return v.item() if v.numel() == 1 else v.tolist()
+    if callable(getattr(v, "tolist", None)):  # numpy scalars (np.float64 is a float) and arrays
+        return plain(v.tolist())
     if v is None or isinstance(v, (bool, int, float, str)):
         return v
-    if callable(getattr(v, "tolist", None)):  # numpy scalars and arrays
-        return plain(v.tolist())
     return str(v)
 
 
@@ -179,7 +179,8 @@ def _read_ours(obj: dict, p: Path, spec: CheckpointKind) -> tuple[dict[str, Tens
                                   f"(give it to {other.option})")
         raise CheckpointError(f"{p}: field 'format' is {fmt!r}, this library reads {spec.format!r}")
     if obj.get("version") != CHECKPOINT_VERSION:
-        raise CheckpointError(f"{p}: field 'version' is {obj.get('version')!r}, this library reads {CHECKPOINT_VERSION}")
+        raise CheckpointError(f"{p}: field 'version' is {obj.get('version')!r}, "
+                              f"this library reads {CHECKPOINT_VERSION}")
     sd, meta = obj.get("state_dict"), obj.get("meta") or {}
     if not isinstance(sd, dict):
         raise CheckpointError(f"{p}: field 'state_dict' is {_type(sd)}, expected a dict of tensors")

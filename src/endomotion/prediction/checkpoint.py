@@ -49,6 +49,7 @@ def load_predictor(path: str | os.PathLike, device: str | torch.device = "cpu") 
         if not isinstance(meta.get(field), int) or isinstance(meta.get(field), bool):
             raise CheckpointError(f"{p}: field 'meta.{field}' is {meta.get(field)!r}, expected an integer")
     model = MotionPredictor(meta["backbone"], meta["recall"], meta["preview"], history=meta["history"])
-    what = f"MotionPredictor({meta['backbone']}, recall={meta['recall']}, preview={meta['preview']}, history={meta['history']})"
+    what = (f"MotionPredictor({meta['backbone']}, recall={meta['recall']}, preview={meta['preview']}, "
+            f"history={meta['history']})")
     ck.load_state_dict_checked(model, sd, p, what)
     return model.to(device).eval(), meta

@@ -147,3 +147,24 @@ def test_shipped_estimator_measures_pans_under_a_camera_fixed_vignette():
     plain, shaded = gains
     # measured: 0.92 and 0.88 (stage 2, before the augmentation: 0.90 and 0.80)
     assert 0.85 < plain < 1.1 and shaded > 0.84 and shaded / plain > 0.93, gains
+
+
+def test_shipped_checkpoint_loads_as_before():
+    """The shipped file (format endomotion-estimator, version 1) reads as it did before models/checkpoint.py:
+    same metadata, same recommendation, same weights (hash computed on the code before the refactor)."""
+    import hashlib
+
+    from endomotion.estimation.registry import default_estimator_path
+
+    p = default_estimator_path()
+    raw = torch.load(p, weights_only=True)
+    assert raw["format"] == "endomotion-estimator" and raw["version"] == 1
+    sd, meta = read_checkpoint(p)
+    assert meta["backbone"] == "resnet18" and meta["input_size"] == [120, 160] and meta["convention"] == CONVENTION
+    est = load_estimator(p)
+    assert est.input_size == (120, 160) and (est.amp, est.refine) == ("auto", 0) and est.name == "deep-resnet18"
+    h = hashlib.sha256()
+    for k, v in sorted(est.model.state_dict().items()):
+        h.update(k.encode())
+        h.update(v.contiguous().numpy().tobytes())
+    assert h.hexdigest()[:16] == "973a6298d99f14c1"

@@ -112,7 +112,8 @@ class DeepEstimator(_NetRunner):
         device: ``cpu``, ``cuda``, ``cuda:1``...
         batch_size: pairs per forward pass (larger inputs are processed in chunks).
         amp: ``None`` (float32), ``"bf16"`` (CUDA or CPU autocast), ``"fp16"`` (CUDA only) or ``"auto"``
-            (bf16 on CUDA with bf16 and on CPUs with native bf16, :func:`~.precision.cpu_has_native_bf16`; else float32).
+            (bf16 on CUDA with bf16 and on CPUs with native bf16, :func:`~.precision.cpu_has_native_bf16`;
+            else float32).
         channels_last: run in the channels-last memory format.
         refine: residual passes after the first (0: one pass, the paper's); each warps frame ``t+dn`` with the
             motion so far and adds the measured residual (see ``_estimate_at_input_size``); each costs one pass.
