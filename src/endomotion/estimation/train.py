@@ -34,6 +34,7 @@ from ..config import from_dict, to_dict
 from ..errors import ConfigError, EndomotionError
 from ..geometry import Size, invert_duv, mean_pairwise_distance
 from ..io.store import FrameStore
+from ..models.checkpoint import load_state_dict_checked, read_checkpoint
 from .deep import AMP_CHOICES, BACKBONES, CONVENTION, HomographyNet, load_weights_into, save_estimator
 from .pair_dataset import PairSampler, StillPairDataset
 from .pairs import PairPhotometricConfig, PairSynthesisConfig, make_batch
@@ -369,10 +370,9 @@ def train_estimator(db_path: str | os.PathLike, segments: list[Segment] | str | 
         path = out / ESTIMATOR_FILE
         if trainer.is_global_zero:
             best = ckpt_cb.best_model_path or (str(last) if last.is_file() else "")
-            state = torch.load(best, map_location="cpu", weights_only=True) if best else None
-            if state is not None:
-                sd = {k[len("model."):]: v for k, v in state["state_dict"].items() if k.startswith("model.")}
-                module.model.load_state_dict(sd)
+            if best:
+                sd, _ = read_checkpoint(best, "estimator")
+                load_state_dict_checked(module.model, sd, best)
             score = ckpt_cb.best_model_score
             meta = {
                 "backbone": cfg.backbone,
