@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 
-
 def machine_header() -> str:
     from endomotion.utils.machine import machine_line
 

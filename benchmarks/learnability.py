@@ -91,7 +91,8 @@ def main() -> None:
     sigma = float(corner_norm(train["target"]).std())
     anchor = corner_norm(test["target"]) > sigma
     print(f"{len(train['target'])} training / {len(test['target'])} test sequences "
-          f"({args.train} / {args.test} trajectories of {args.seconds:g} s, simulated in {time.perf_counter() - t0:.0f} s); "
+          f"({args.train} / {args.test} trajectories of {args.seconds:g} s, "
+          f"simulated in {time.perf_counter() - t0:.0f} s); "
           f"sigma {sigma:.2f} px; anchors {anchor.float().mean():.1%} of the test sequences\n")
     print("| noise (px) | method | anchor MPD | vs O(1) | all MPD | vs O(1) |")
     print("|---|---|---|---|---|---|")
@@ -100,7 +101,8 @@ def main() -> None:
         noisy = [{**d, "hist": d["hist"] + noise * torch.randn(d["hist"].shape, generator=g)} for d in (train, test)]
         preds = {f"Taylor O({k})": taylor(noisy[1]["hist"], k)[:, 0] for k in (0, 1, 2)}
         for inputs in (("tip",), ("hist",), ("hist", "tip")):
-            preds[f"MLP on {' + '.join(inputs)}"] = fit_mlp(noisy[0], noisy[1], inputs, epochs=args.epochs, seed=args.seed)
+            preds[f"MLP on {' + '.join(inputs)}"] = fit_mlp(noisy[0], noisy[1], inputs,
+                                                            epochs=args.epochs, seed=args.seed)
         err = {k: mean_pairwise_distance(v, test["target"]) for k, v in preds.items()}
         base = err["Taylor O(1)"]
         for k, e in err.items():

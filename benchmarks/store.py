@@ -17,12 +17,12 @@ import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import machine_header, md_table  # noqa: E402
+from _common import machine_header, md_table
 
-from endomotion.data.prepare import PrepareConfig, prepare  # noqa: E402
-from endomotion.io.store import FrameStore  # noqa: E402
-from endomotion.io.video import iter_cropped_frames  # noqa: E402
-from endomotion.fov.crop import CropBox  # noqa: E402
+from endomotion.data.prepare import PrepareConfig, prepare
+from endomotion.fov.crop import CropBox
+from endomotion.io.store import FrameStore
+from endomotion.io.video import iter_cropped_frames
 
 
 def decode_fps(path: Path, repeats: int = 3) -> float:

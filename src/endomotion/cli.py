@@ -331,7 +331,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     fmt = argparse.ArgumentDefaultsHelpFormatter
 
-    s = sub.add_parser("synth", help="write synthetic laparoscopy videos with exact ground-truth motion", formatter_class=fmt)
+    s = sub.add_parser("synth", help="write synthetic laparoscopy videos with exact ground-truth motion",
+                       formatter_class=fmt)
     s.add_argument("out", type=Path, help="output folder")
     s.add_argument("--videos", type=_positive_int, default=4, help="number of videos")
     s.add_argument("--seconds", type=_positive_float, default=20.0, help="length of each video")
@@ -341,7 +342,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--step", type=_positive_int, default=5, help="frame step of the ground-truth motion table")
     _add_choice(s, "--camera", choices=CAMERA_MODES, default="policy",
                    help="policy: camera-assistant motion; still: camera fixed, tools and tissue move")
-    s.add_argument("--texture", nargs="+", type=Path, help="images, videos or .npy frame stacks to build the tissue from")
+    s.add_argument("--texture", nargs="+", type=Path,
+                   help="images, videos or .npy frame stacks to build the tissue from")
     s.add_argument("--no-overlay", action="store_true", help="no burnt-in status text in the black border")
     s.add_argument("--prefix", default="synth", help="video id prefix")
     s.set_defaults(func=cmd_synth)
@@ -352,7 +354,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--samples", type=_positive_int, default=32, help="frames sampled for the video-level circle")
     s.set_defaults(func=cmd_fov)
 
-    s = sub.add_parser("prepare", help="crop videos to 240x320 and store them in a frame database with splits", formatter_class=fmt)
+    s = sub.add_parser("prepare", help="crop videos to 240x320 and store them in a frame database with splits",
+                       formatter_class=fmt)
     s.add_argument("inputs", nargs="+", type=Path, help="video files and/or folders")
     s.add_argument("--out", type=Path, required=True, help="database folder")
     _add_choice(s, "--dataset", choices=DATASETS, default="generic")
@@ -407,7 +410,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", type=Path, help="run folder (default: runs/predictor)")
     s.set_defaults(func=cmd_train)
 
-    s = sub.add_parser("evaluate", help="predictors vs Taylor O(1)/O(2) on a split: the paper's Table 2", formatter_class=fmt)
+    s = sub.add_parser("evaluate", help="predictors vs Taylor O(1)/O(2) on a split: the paper's Table 2",
+                       formatter_class=fmt)
     s.add_argument("db", type=Path)
     s.add_argument("--checkpoint", nargs="*", default=[], help="predictor.pt or Lightning .ckpt files of `train`")
     s.add_argument("--names", nargs="*", help="names of the checkpoints in the table")
@@ -463,7 +467,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", type=Path, help="write the distribution as JSON")
     s.set_defaults(func=cmd_stats)
 
-    s = sub.add_parser("demo", help="run the whole pipeline on the embedded default (synthetic data)", formatter_class=fmt)
+    s = sub.add_parser("demo", help="run the whole pipeline on the embedded default (synthetic data)",
+                       formatter_class=fmt)
     s.add_argument("--out", type=Path, default=Path("demo-run"), help="run folder")
     s.add_argument("--video", nargs="+", type=Path, help="use these videos instead of synthetic ones")
     s.add_argument("--seed", type=int, default=0)

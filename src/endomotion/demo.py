@@ -31,7 +31,7 @@ class DemoConfig:
     fps: float = 25.0
 
     @classmethod
-    def quick(cls) -> "DemoConfig":
+    def quick(cls) -> DemoConfig:
         return cls(train_videos=2, val_videos=1, test_videos=1, seconds=3.0, size=(240, 426))
 
 
@@ -58,7 +58,8 @@ def run_demo(out: str | Path, *, videos: list[Path] | None = None, seed: int = 0
                  f"({cfg.seconds:g} s, {cfg.size[1]}x{cfg.size[0]}) in {out / 'videos'}")
             scfg = SynthConfig(size=cfg.size, fps=cfg.fps, seconds=cfg.seconds)
             splits: dict[str, str] = {}
-            for k, (split, n) in enumerate((("train", cfg.train_videos), ("val", cfg.val_videos), ("test", cfg.test_videos))):
+            for k, (split, n) in enumerate((("train", cfg.train_videos), ("val", cfg.val_videos),
+                                            ("test", cfg.test_videos))):
                 vids = synthesize(out / "videos", videos=n, seconds=cfg.seconds, seed=seed * 100 + k, config=scfg,
                                   prefix=f"{split}", progress=progress)
                 splits.update({v.video_id: split for v in vids})

@@ -88,7 +88,7 @@ class SequenceGeometric:
         """``A`` of shape ``(batch, 3, 3)`` (float64): augmented pixel ~ ``A`` @ original pixel."""
         cfg = self.cfg
         g = generator
-        u = lambda: torch.rand(batch, generator=g, dtype=torch.float64)  # noqa: E731
+        u = lambda: torch.rand(batch, generator=g, dtype=torch.float64)
         h, w = size
         hf = u() < cfg.hflip
         vf = u() < cfg.vflip

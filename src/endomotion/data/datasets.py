@@ -68,7 +68,8 @@ def discover_videos(inputs: list[str | Path], dataset: str = "generic") -> list[
         p = Path(inp)
         if not p.exists():
             raise UsageError(f"{p}: no such file or directory")
-        files = [p] if p.is_file() else sorted(f for f in p.rglob("*") if f.suffix.lower() in VIDEO_SUFFIXES and f.is_file())
+        files = [p] if p.is_file() else sorted(f for f in p.rglob("*")
+                                               if f.suffix.lower() in VIDEO_SUFFIXES and f.is_file())
         for f in files:
             stem = f.stem
             if p.is_dir() and stem.startswith("."):
@@ -82,7 +83,8 @@ def discover_videos(inputs: list[str | Path], dataset: str = "generic") -> list[
                 raise UsageError(f"two videos have the id {stem!r}: {found[stem]} and {f}")
             found[stem] = f
     if not found:
-        raise EndomotionError(f"no video files found in {', '.join(map(str, inputs))} (looked for {', '.join(VIDEO_SUFFIXES)})")
+        raise EndomotionError(f"no video files found in {', '.join(map(str, inputs))} "
+                              f"(looked for {', '.join(VIDEO_SUFFIXES)})")
     return sorted(found.items())
 
 

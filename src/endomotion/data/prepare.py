@@ -25,7 +25,14 @@ from ..io.motion_table import MotionTable, read_motion_table, write_motion_table
 from ..io.store import MANIFEST, FrameStore, FrameWriter, VideoEntry
 from ..io.video import iter_cropped_frames, probe, sample_keyframes
 from ..utils.progress import Progress, as_progress
-from .datasets import AUTOLAPARO_LABELS, DATASETS, discover_videos, find_label_file, read_autolaparo_labels, video_number
+from .datasets import (
+    AUTOLAPARO_LABELS,
+    DATASETS,
+    discover_videos,
+    find_label_file,
+    read_autolaparo_labels,
+    video_number,
+)
 from .splits import assign_splits, read_split_file, split_fractions
 
 __all__ = ["PrepareConfig", "PrepareReport", "prepare", "CROP_MODES"]
@@ -39,7 +46,8 @@ class PrepareConfig:
     """Options of :func:`prepare` (defaults are the paper's setup)."""
 
     dataset: str = "generic"        # cholec80 | heichole | autolaparo | generic
-    crop: str | None = None         # auto (circle if found, else whole frame) | circle (fail without) | none; None: dataset default
+    # auto (circle if found, else whole frame) | circle (fail without) | none; None: dataset default
+    crop: str | None = None
     size: tuple[int, int] = WORK_SIZE  # output (H, W)
     quality: int = 90               # JPEG quality of the store
     fov_samples: int = 32           # frames sampled per video for the field of view
@@ -178,7 +186,8 @@ def prepare(inputs: list[str | Path], out: str | Path, config: PrepareConfig | N
         stale.unlink(missing_ok=True)
     report = PrepareReport(out)
     entries = _load_existing(out, cfg)
-    info = {"dataset": cfg.dataset, "crop": cfg.crop_mode(), "quality": cfg.quality, "producer": f"endomotion {__version__}"}
+    info = {"dataset": cfg.dataset, "crop": cfg.crop_mode(), "quality": cfg.quality,
+            "producer": f"endomotion {__version__}"}
     for vid, path in videos:
         if vid in entries:
             report.skipped.append(vid)
@@ -197,7 +206,8 @@ def prepare(inputs: list[str | Path], out: str | Path, config: PrepareConfig | N
     if fixed is not None:
         missing = sorted(set(frames) - set(fixed))
         if missing:
-            raise UsageError(f"{cfg.split_file}: no split given for {', '.join(missing[:5])}{' ...' if len(missing) > 5 else ''}")
+            raise UsageError(f"{cfg.split_file}: no split given for "
+                             f"{', '.join(missing[:5])}{' ...' if len(missing) > 5 else ''}")
         splits = {v: fixed[v] for v in frames}
     else:
         splits = assign_splits(frames, test=cfg.test_fraction, val=cfg.val_fraction, seed=cfg.split_seed)
@@ -219,7 +229,8 @@ def prepare(inputs: list[str | Path], out: str | Path, config: PrepareConfig | N
     return report
 
 
-def _write_truth(out: Path, videos: list[tuple[str, Path]], entries: dict[str, VideoEntry], report: PrepareReport) -> None:
+def _write_truth(out: Path, videos: list[tuple[str, Path]], entries: dict[str, VideoEntry],
+                 report: PrepareReport) -> None:
     """Collect synthetic ground truth (``<stem>.motion.parquet`` beside a video) into ``DB/truth.parquet``."""
     tables = []
     old = out / "truth.parquet"
@@ -265,7 +276,8 @@ def _write_labels(out: Path, inputs, entries: dict[str, VideoEntry], cfg: Prepar
         if num in labels:
             rows.append((vid, num, labels[num], AUTOLAPARO_LABELS[labels[num]]))
     if not rows:
-        raise EndomotionError(f"{label_file}: none of the {len(entries)} clips has a label (clip numbers are the digits of the file names)")
+        raise EndomotionError(f"{label_file}: none of the {len(entries)} clips has a label "
+                              "(clip numbers are the digits of the file names)")
     missing = len(entries) - len(rows)
     if missing:
         report.warnings.append(f"{missing} clip(s) have no label in {label_file.name}")

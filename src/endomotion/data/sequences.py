@@ -26,8 +26,8 @@ from ..io.frames import frames_to_tensor
 from ..io.motion_table import MotionTable
 from ..io.store import FrameStore
 
-__all__ = ["SequenceSpec", "SequenceIndex", "SequenceDataset", "resize_frames", "sigma_from_table", "anchor_mask", "make_sampler",
-           "SAMPLERS"]
+__all__ = ["SequenceSpec", "SequenceIndex", "SequenceDataset", "resize_frames", "sigma_from_table", "anchor_mask",
+           "make_sampler", "SAMPLERS"]
 
 SAMPLERS = ("anchors", "weighted", "uniform")
 
@@ -75,7 +75,7 @@ class SequenceIndex:
     frames: dict[str, int]
 
     @classmethod
-    def build(cls, db: FrameStore, videos: list[str], spec: SequenceSpec, offset: int = 0) -> "SequenceIndex":
+    def build(cls, db: FrameStore, videos: list[str], spec: SequenceSpec, offset: int = 0) -> SequenceIndex:
         vs, ss, frames = [], [], {}
         for v in videos:
             n = db.num_frames(v)
@@ -85,14 +85,15 @@ class SequenceIndex:
             ss.append(starts)
         if not vs or sum(len(s) for s in ss) == 0:
             longest = max(frames.values(), default=0)
-            raise UsageError(f"no sequences: N+M={spec.length} frames dn={spec.dn} apart span {spec.span} source frames, "
+            raise UsageError(f"no sequences: N+M={spec.length} frames dn={spec.dn} apart "
+                             f"span {spec.span} source frames, "
                              f"but the longest video has {longest}")
         return cls(spec, np.concatenate(vs), np.concatenate(ss), frames)
 
     def __len__(self) -> int:
         return len(self.start)
 
-    def shifted(self, offset: int) -> "SequenceIndex":
+    def shifted(self, offset: int) -> SequenceIndex:
         """The same videos with the start grid shifted by ``offset`` (``0 <= offset < dn``)."""
         keep = self.start + offset + self.spec.span <= np.array([self.frames[v] for v in self.video])
         return SequenceIndex(self.spec, self.video[keep], self.start[keep] + offset, self.frames)
@@ -117,7 +118,8 @@ def anchor_mask(index: SequenceIndex, table: MotionTable, sigma: float, *, ancho
     dn = index.spec.dn
     out = np.zeros(len(index), dtype=bool)
     if not (table.step == dn).any():
-        raise MotionTableError(f"the motion table has no pairs with step {dn} (its steps: {sorted(set(table.step.tolist()))}); "
+        raise MotionTableError(f"the motion table has no pairs with step {dn} "
+                               f"(its steps: {sorted(set(table.step.tolist()))}); "
                                f"run `endomotion estimate --step {dn}`")
     norms = corner_norm(torch.from_numpy(np.nan_to_num(table.duv))).numpy()
     moving = table.valid & (norms > sigma)

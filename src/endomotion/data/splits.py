@@ -20,7 +20,8 @@ __all__ = ["assign_splits", "split_fractions", "read_split_file", "SPLITS"]
 SPLITS = ("train", "val", "test")
 
 
-def _best_subset(ids: list[str], frames: dict[str, int], target: float, rng: np.random.Generator, tries: int = 2000) -> list[str]:
+def _best_subset(ids: list[str], frames: dict[str, int], target: float, rng: np.random.Generator,
+                 tries: int = 2000) -> list[str]:
     total = sum(frames[i] for i in ids)
     if total == 0 or target <= 0:
         return []
@@ -50,7 +51,10 @@ def _best_subset(ids: list[str], frames: dict[str, int], target: float, rng: np.
                 for b in rest:
                     new = acc - frames[a] + frames[b]
                     if abs(new - goal) < abs(acc - goal):
-                        chosen.remove(a); chosen.append(b); rest.remove(b); rest.append(a)
+                        chosen.remove(a)
+                        chosen.append(b)
+                        rest.remove(b)
+                        rest.append(a)
                         acc, improved = new, True
                         break
                 if improved:

@@ -155,7 +155,8 @@ class _PartWriter(BasePredictionWriter):
         valid = np.array([r[2] for r in rows], dtype=bool)
         duv[~valid] = np.nan
         order = np.argsort(t, kind="stable")
-        table = MotionTable(np.full(len(t), vid, dtype=object), t[order], self.ds.step, duv[order], valid[order], dict(self.meta))
+        table = MotionTable(np.full(len(t), vid, dtype=object), t[order], self.ds.step, duv[order], valid[order],
+                            dict(self.meta))
         write_motion_table(self.parts / f"{vid}.r{self.rank}of{self.world}.parquet", table)
 
     def write_on_batch_end(self, trainer, pl_module, prediction, batch_indices, batch, batch_idx, dataloader_idx=0):
@@ -189,7 +190,8 @@ def _complete_parts(parts: Path, vid: str) -> list[Path] | None:
     return None
 
 
-def estimate_db(db_root: str | Path, estimator: Estimator, out: str | Path, config: EstimateConfig | None = None) -> MotionTable:
+def estimate_db(db_root: str | Path, estimator: Estimator, out: str | Path,
+                config: EstimateConfig | None = None) -> MotionTable:
     """Write the motion table of all pairs ``(t, t+step)`` of the DB's videos to ``out`` (Parquet).
 
     Raises:
@@ -212,7 +214,8 @@ def estimate_db(db_root: str | Path, estimator: Estimator, out: str | Path, conf
     parts.mkdir(parents=True, exist_ok=True)
     for stale in parts.glob(".*.tmp*"):
         stale.unlink(missing_ok=True)
-    meta = {"producer": f"endomotion estimate {__version__}", "estimator": getattr(estimator, "name", type(estimator).__name__),
+    meta = {"producer": f"endomotion estimate {__version__}",
+            "estimator": getattr(estimator, "name", type(estimator).__name__),
             "db": str(Path(db_root).name)}
     fingerprint = {"estimator": meta["estimator"], "weights": str(getattr(estimator, "meta", {}).get("created", "")),
                    "step": cfg.step, "frames": {v: db.num_frames(v) for v in videos}}

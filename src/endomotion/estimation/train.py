@@ -80,7 +80,8 @@ class EstimatorTrainConfig:
     photometric: PairPhotometricConfig | None = field(default_factory=PairPhotometricConfig)
     seed: int = 0                             # seeds Lightning, the pair sampler and the homography generator
     num_workers: int = 4                      # data-loader workers per device (0: load in the main process)
-    precision: str = "auto"                   # Lightning precision: "32", "bf16-mixed", "16-mixed"; auto: bf16-mixed on a GPU with bf16, else 32
+    # Lightning precision: "32", "bf16-mixed", "16-mixed"; auto: bf16-mixed on a GPU with bf16, else 32
+    precision: str = "auto"
     accelerator: str = "auto"                 # Lightning accelerator: auto / cpu / gpu / cuda
     devices: int | str = "auto"               # devices: auto, a count, or a list such as "0,1"
     strategy: str = "auto"                    # Lightning strategy: auto / ddp / ddp_find_unused_parameters_false ...

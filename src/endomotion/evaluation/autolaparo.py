@@ -44,7 +44,8 @@ def classify_labels(duv: np.ndarray | torch.Tensor, sigma: float) -> np.ndarray:
     c = motion_components(duv, WORK_SIZE)
     mags = np.stack([np.abs(c.tx), np.abs(c.ty), np.abs(c.zoom)], axis=1)
     k = np.argmax(mags, axis=1)
-    out = np.where(k == 0, np.where(c.tx > 0, 4, 3), np.where(k == 1, np.where(c.ty > 0, 2, 1), np.where(c.zoom > 0, 5, 6)))
+    out = np.where(k == 0, np.where(c.tx > 0, 4, 3),
+                   np.where(k == 1, np.where(c.ty > 0, 2, 1), np.where(c.zoom > 0, 5, 6)))
     return np.where(c.size < sigma, 0, out).astype(np.int64)
 
 
@@ -95,7 +96,9 @@ def evaluate_autolaparo(db_root: str | Path, checkpoints: list[str | Path], *, m
                                   f"{spec.dn} apart before t = {at_seconds:g} s")
         frames = start + spec.offsets()
         duv, valid = motions(v, frames)
-        rows["video"].append(v); rows["label"].append(int(l)); rows["frame"].append(int(frames[spec.recall - 1]))
+        rows["video"].append(v)
+        rows["label"].append(int(l))
+        rows["frame"].append(int(frames[spec.recall - 1]))
         hist.append(duv[: spec.recall - 1])
         est.append(duv[spec.recall - 1])
     hist_t = torch.from_numpy(np.nan_to_num(np.stack(hist)))  # (clips, N - 1, 4, 2)

@@ -125,7 +125,8 @@ def _load(db: FrameStore, truth, rows: np.ndarray, step: int) -> tuple[torch.Ten
     a, b = [], []
     for r in rows:
         f = db.read(str(truth.video[r]), [int(truth.frame[r]), int(truth.frame[r]) + step])
-        a.append(f[0]); b.append(f[1])
+        a.append(f[0])
+        b.append(f[1])
     return frames_to_tensor(np.stack(a)), frames_to_tensor(np.stack(b))
 
 
@@ -133,7 +134,8 @@ def _run(est, img_a: torch.Tensor, img_b: torch.Tensor, batch: int):
     duv, valid = [], []
     for i in range(0, len(img_a), batch):
         out = est.estimate(img_a[i : i + batch], img_b[i : i + batch])
-        duv.append(out.duv.float().cpu()); valid.append(out.valid.cpu())
+        duv.append(out.duv.float().cpu())
+        valid.append(out.valid.cpu())
     return torch.cat(duv), torch.cat(valid)
 
 
@@ -210,7 +212,8 @@ def format_bench(rows: list[BenchRow]) -> str:
     """Markdown table (one row per estimator and subset), with speed ratios against SIFT+RANSAC."""
     base = {r.subset: r.ms_per_pair for r in rows if r.estimator.startswith("sift_ransac")}
     head = ("| estimator | pairs | subset | mean px | q30 | q50 | q70 | q90 | failed | "
-            f"gain (pairs >= {GAIN_MIN_NORM:g} px) | ms/pair | x SIFT time | ms/15-frame seq | peak RSS MB | peak GPU MB |")
+            f"gain (pairs >= {GAIN_MIN_NORM:g} px) | ms/pair | x SIFT time | ms/15-frame seq | "
+            "peak RSS MB | peak GPU MB |")
     lines = [f"machine: {machine_line()}", "", head, "|" + "---|" * 15]
     for r in rows:
         ratio = base.get(r.subset)
@@ -222,7 +225,8 @@ def format_bench(rows: list[BenchRow]) -> str:
                    f"{r.quantiles['q90']:.2f} | {100 * r.failure_rate:.1f} % | {gain}")
         lines.append(
             f"| {r.estimator} | {r.n} | {r.subset} | {acc} | {r.ms_per_pair:.1f} | "
-            f"{(r.ms_per_pair / ratio) if ratio else float('nan'):.2f} | {r.ms_per_sequence:.0f} | {r.peak_rss_mb:.0f} | "
+            f"{(r.ms_per_pair / ratio) if ratio else float('nan'):.2f} | {r.ms_per_sequence:.0f} | "
+            f"{r.peak_rss_mb:.0f} | "
             f"{'-' if r.peak_gpu_mb is None else f'{r.peak_gpu_mb:.0f}'} |")
     return "\n".join(lines)
 
@@ -251,7 +255,8 @@ def run_estimator_bench(estimators: dict[str, object], *, db: str | Path | None 
         if db is None:
             with (progress or Progress)() as p:
                 db = make_bench_db(Path(tmp), videos=videos, still_videos=still_videos, seed=seed, progress=p)
-        rows = bench_estimators(db, estimators, pairs=pairs, seed=seed, device=device, timing_only=frozenset(timing_only))
+        rows = bench_estimators(db, estimators, pairs=pairs, seed=seed, device=device,
+                                timing_only=frozenset(timing_only))
     table = format_bench(rows)
     if out is not None:
         atomic_write_text(Path(out) / "estimators.md", table + "\n")

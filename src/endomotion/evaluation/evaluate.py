@@ -119,7 +119,8 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
     for name, t in ((cfg.target, target_table), ("estimator", table)):
         missing = sorted(set(videos) - set(t.videos()))
         if missing:
-            raise EndomotionError(f"the {name} motion table has no pairs of {', '.join(missing[:3])}: it does not match the DB")
+            raise EndomotionError(f"the {name} motion table has no pairs of {', '.join(missing[:3])}: "
+                                  "it does not match the DB")
     sigma = next((float(m["sigma"]) for _, m in models if m.get("sigma")), None)
     if sigma is None:
         train = [e.id for e in db.videos("train")] or videos
@@ -204,7 +205,8 @@ def write_outputs(out: str | Path, evaluation: EvaluationResult) -> dict[str, Pa
     return {"json": out / "results.json", "md": out / "results.md", "parquet": out / "per_sequence.parquet"}
 
 
-def write_figures(out: str | Path, evaluation: EvaluationResult, db_root: str | Path, *, seconds: int = 4) -> list[Path]:
+def write_figures(out: str | Path, evaluation: EvaluationResult, db_root: str | Path, *,
+                  seconds: int = 4) -> list[Path]:
     """Figures of an evaluation in ``out/figures``: MPD bars, and blends of the most-moving anchor sequence
     (the view predicted from the last recall frame, yellow, over the actual next view, blue: the paper's
     Fig. 5) for every method side by side, plus an mp4 of the blends along that video."""

@@ -93,7 +93,8 @@ def results_counts(results: dict) -> str:
 def wilcoxon_lines(results: dict) -> list[str]:
     """One Markdown bullet per paired Wilcoxon test (``p`` only)."""
     sub = results.get("subsets", {})
-    return [f"- Wilcoxon {s}: {k}: p = {w['p']:.2g}" for s in SUBSETS for k, w in sub.get(s, {}).get("wilcoxon", {}).items()]
+    return [f"- Wilcoxon {s}: {k}: p = {w['p']:.2g}"
+            for s in SUBSETS for k, w in sub.get(s, {}).get("wilcoxon", {}).items()]
 
 
 def format_results(results: dict) -> str:

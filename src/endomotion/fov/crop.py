@@ -33,7 +33,7 @@ class Circle:
         return {k: float(v) for k, v in asdict(self).items()}
 
     @classmethod
-    def from_dict(cls, d: dict | None) -> "Circle | None":
+    def from_dict(cls, d: dict | None) -> Circle | None:
         if d is None or d.get("radius") is None:
             return None
         return cls(float(d["center_x"]), float(d["center_y"]), float(d["radius"]))
@@ -50,10 +50,11 @@ class CropBox:
     out_size: tuple[int, int] = WORK_SIZE
 
     def to_dict(self) -> dict:
-        return {"x0": self.x0, "y0": self.y0, "w": self.w, "h": self.h, "out_h": self.out_size[0], "out_w": self.out_size[1]}
+        return {"x0": self.x0, "y0": self.y0, "w": self.w, "h": self.h,
+                "out_h": self.out_size[0], "out_w": self.out_size[1]}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "CropBox":
+    def from_dict(cls, d: dict) -> CropBox:
         return cls(int(d["x0"]), int(d["y0"]), int(d["w"]), int(d["h"]), (int(d["out_h"]), int(d["out_w"])))
 
     def source_to_crop(self) -> np.ndarray:
@@ -146,7 +147,8 @@ def crop_box_for_circle(
     raise ValueError("no 4:3 rectangle fits inside the field of view and the frame")
 
 
-def content_bounds(frames: list[np.ndarray], circle: Circle | None = None, *, relative: float = 0.4) -> tuple[int, int, int, int]:
+def content_bounds(frames: list[np.ndarray], circle: Circle | None = None, *,
+                   relative: float = 0.4) -> tuple[int, int, int, int]:
     """Inclusive ``(x_min, y_min, x_max, y_max)`` of the rows and columns that carry image content.
 
     On the median over ``frames`` (uint8 RGB ``(H, W, 3)``) of the brightest channel, a row (column) is
@@ -165,7 +167,8 @@ def content_bounds(frames: list[np.ndarray], circle: Circle | None = None, *, re
     inside = np.ones((hs, ws), dtype=bool)
     if circle is not None:
         yy, xx = np.mgrid[:hs, :ws]
-        inside = ((xx + 0.5) * s - 0.5 - circle.center_x) ** 2 + ((yy + 0.5) * s - 0.5 - circle.center_y) ** 2 <= circle.radius**2
+        inside = (((xx + 0.5) * s - 0.5 - circle.center_x) ** 2 + ((yy + 0.5) * s - 0.5 - circle.center_y) ** 2
+                  <= circle.radius**2)
     if not inside.any():
         return (0, 0, w - 1, h - 1)
     ref = float(np.median(m[inside]))
@@ -177,7 +180,8 @@ def content_bounds(frames: list[np.ndarray], circle: Circle | None = None, *, re
     if ref <= 0 or rows.size < 2 or cols.size < 2:
         return (0, 0, w - 1, h - 1)
     # a block row counts as content only as a whole: keep to its pixels
-    return (int(cols[0] * s), int(rows[0] * s), int(min(w - 1, cols[-1] * s + s - 1)), int(min(h - 1, rows[-1] * s + s - 1)))
+    return (int(cols[0] * s), int(rows[0] * s),
+            int(min(w - 1, cols[-1] * s + s - 1)), int(min(h - 1, rows[-1] * s + s - 1)))
 
 
 def _box_inside(x0: int, y0: int, w: int, h: int, cx: float, cy: float, r: float) -> bool:

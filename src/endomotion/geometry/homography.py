@@ -57,7 +57,8 @@ def _check_size(size: Size) -> None:
         raise ValueError(f"size must be (H, W) with H, W >= 2, got {size}")
 
 
-def image_corners(size: Size, *, dtype: torch.dtype = torch.float32, device: torch.device | str | None = None) -> Tensor:
+def image_corners(size: Size, *, dtype: torch.dtype = torch.float32,
+                  device: torch.device | str | None = None) -> Tensor:
     """The four image corners ``TL, TR, BR, BL`` in ``(x, y)`` pixels.
 
     Args:

@@ -69,7 +69,8 @@ class MotionTable:
         self.valid = (np.ones(n, dtype=bool) if self.valid is None
                       else np.broadcast_to(np.asarray(self.valid, dtype=bool), (n,)).copy())
         if not (len(self.video) == n == len(self.duv)):
-            raise MotionTableError(f"motion table columns differ in length: video {len(self.video)}, frame {n}, duv {len(self.duv)}")
+            raise MotionTableError(f"motion table columns differ in length: video {len(self.video)}, "
+                                   f"frame {n}, duv {len(self.duv)}")
         self.metadata.setdefault("resolution", f"{WORK_SIZE[0]}x{WORK_SIZE[1]}")
         self.metadata.setdefault("convention", CONVENTION)
 
@@ -81,7 +82,7 @@ class MotionTable:
         h, w = self.metadata["resolution"].split("x")
         return int(h), int(w)
 
-    def select(self, mask: np.ndarray) -> "MotionTable":
+    def select(self, mask: np.ndarray) -> MotionTable:
         """Rows where ``mask`` (bool ``(N,)`` or integer indices) holds."""
         return MotionTable(self.video[mask], self.frame[mask], self.step[mask], self.duv[mask], self.valid[mask],
                            dict(self.metadata))
@@ -91,7 +92,7 @@ class MotionTable:
         _, idx = np.unique(self.video.astype(str), return_index=True)
         return [str(self.video[i]) for i in sorted(idx)]
 
-    def for_video(self, video: str) -> "MotionTable":
+    def for_video(self, video: str) -> MotionTable:
         return self.select(self.video.astype(str) == video)
 
     def lookup(self, video: str, frames: np.ndarray, step: int) -> np.ndarray:
@@ -108,7 +109,7 @@ class MotionTable:
         return np.where(hit, rows[order][pos_c], -1)
 
     @staticmethod
-    def concat(tables: list["MotionTable"]) -> "MotionTable":
+    def concat(tables: list[MotionTable]) -> MotionTable:
         if not tables:
             raise MotionTableError("no motion tables to concatenate")
         res = {t.metadata.get("resolution") for t in tables}
@@ -135,7 +136,7 @@ class MotionTable:
         return pa.table(cols).replace_schema_metadata(meta)
 
     @classmethod
-    def from_arrow(cls, table: pa.Table, *, source: str = "motion table") -> "MotionTable":
+    def from_arrow(cls, table: pa.Table, *, source: str = "motion table") -> MotionTable:
         names = set(table.column_names)
         missing = [c for c in ("video", "frame", "step", *DUV_COLUMNS) if c not in names]
         if missing:
@@ -161,7 +162,8 @@ class MotionTable:
         if (step <= 0).any():
             raise MotionTableError(f"{source}: step must be positive")
         raw = table.schema.metadata or {}
-        meta = {k.decode()[len(_META_PREFIX):]: v.decode() for k, v in raw.items() if k.decode().startswith(_META_PREFIX)}
+        meta = {k.decode()[len(_META_PREFIX):]: v.decode() for k, v in raw.items()
+                if k.decode().startswith(_META_PREFIX)}
         if meta.get("convention", CONVENTION) != CONVENTION:
             raise MotionTableError(f"{source}: convention {meta['convention']!r} is not {CONVENTION!r}")
         return cls(video, frame, step, duv, valid, meta)

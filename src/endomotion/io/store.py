@@ -10,7 +10,8 @@ Layout of a database directory::
 
 Frame file (``.jpgs``), little-endian::
 
-    b"EMJPGS01" | jpeg_0 | jpeg_1 | ... | jpeg_{n-1} | offsets uint64[n + 1] | n uint64 | h uint32 | w uint32 | b"EMJPGIDX"
+    b"EMJPGS01" | jpeg_0 | jpeg_1 | ... | jpeg_{n-1} | offsets uint64[n + 1] | \
+n uint64 | h uint32 | w uint32 | b"EMJPGIDX"
 
 ``offsets[i]:offsets[i+1]`` are the bytes of frame ``i``. Files are written to a temporary name and renamed
 when complete, so a frame file either exists whole or not at all. JPEG at quality 90 with 4:2:0 chroma
@@ -38,7 +39,8 @@ from .frames import frames_to_tensor
 if TYPE_CHECKING:
     import torch
 
-__all__ = ["FrameWriter", "FrameReader", "FrameStore", "VideoEntry", "encode_jpeg", "decode_jpeg", "MANIFEST", "STORE_VERSION"]
+__all__ = ["FrameWriter", "FrameReader", "FrameStore", "VideoEntry", "encode_jpeg", "decode_jpeg", "MANIFEST",
+           "STORE_VERSION"]
 
 MAGIC_HEAD = b"EMJPGS01"
 MAGIC_TAIL = b"EMJPGIDX"
@@ -84,7 +86,7 @@ class FrameWriter:
         self._offsets: list[int] = []
         self._hw: tuple[int, int] | None = None
 
-    def __enter__(self) -> "FrameWriter":
+    def __enter__(self) -> FrameWriter:
         tmp = self._ctx.__enter__()
         self._fh = open(tmp, "wb")
         self._fh.write(MAGIC_HEAD)
@@ -220,11 +222,11 @@ class VideoEntry:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "VideoEntry":
+    def from_dict(cls, d: dict) -> VideoEntry:
         ss = d.get("source_size")
-        return cls(str(d["id"]), str(d.get("source", "")), float(d["fps"]), int(d["frames"]), str(d.get("split", "train")),
-                   str(d.get("dataset", "generic")), tuple(ss) if ss else None, d.get("circle"), d.get("crop_box"),
-                   d.get("circle_source"), dict(d.get("extra", {})))
+        return cls(str(d["id"]), str(d.get("source", "")), float(d["fps"]), int(d["frames"]),
+                   str(d.get("split", "train")), str(d.get("dataset", "generic")), tuple(ss) if ss else None,
+                   d.get("circle"), d.get("crop_box"), d.get("circle_source"), dict(d.get("extra", {})))
 
 
 class FrameStore:
@@ -289,7 +291,8 @@ class FrameStore:
             self.entry(video)
             path = self.frame_path(video)
             if not path.is_file():
-                raise StoreError(f"{self.root}: frames of {video!r} are missing ({path.name}); rerun `endomotion prepare`")
+                raise StoreError(f"{self.root}: frames of {video!r} are missing ({path.name}); "
+                                 "rerun `endomotion prepare`")
             r = FrameReader(path)
             if r.num_frames != self.entries[video].frames:
                 raise StoreError(f"{path}: has {r.num_frames} frames, manifest says {self.entries[video].frames}")

@@ -38,7 +38,8 @@ class DatabaseSummary:
         m = self.manifest
         h, w = m.get("size", (0, 0))
         lines = [f"database {self.root}: {len(self.videos)} videos, {self.frames} frames at {w}x{h}"
-                 f" (dataset {m.get('dataset', '?')}, crop {m.get('crop', '?')}, {m.get('producer', 'unknown producer')}"
+                 f" (dataset {m.get('dataset', '?')}, crop {m.get('crop', '?')}, "
+                 f"{m.get('producer', 'unknown producer')}"
                  f"{'' if m.get('complete', True) else ', incomplete'})"]
         split = m.get("split") or {}
         achieved = split.get("achieved") or {}

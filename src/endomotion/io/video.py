@@ -19,7 +19,8 @@ from ..errors import VideoError
 from .atomic import atomic_path
 from .frames import evenly_spaced
 
-__all__ = ["VideoInfo", "probe", "iter_frames", "iter_cropped_frames", "sample_keyframes", "shrink", "read_frames", "VideoWriter", "write_video", "VIDEO_SUFFIXES"]
+__all__ = ["VideoInfo", "probe", "iter_frames", "iter_cropped_frames", "sample_keyframes", "shrink", "read_frames",
+           "VideoWriter", "write_video", "VIDEO_SUFFIXES"]
 
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mpg", ".mpeg", ".mov", ".m4v", ".webm", ".wmv", ".ts")
 
@@ -141,7 +142,8 @@ def iter_frames(
         container.close()
 
 
-def iter_cropped_frames(path: str | os.PathLike, box, *, lookahead: int = 0, threads: bool = True) -> Iterator[np.ndarray]:
+def iter_cropped_frames(path: str | os.PathLike, box, *, lookahead: int = 0,
+                        threads: bool = True) -> Iterator[np.ndarray]:
     """Decode every frame once, crop ``box`` and resize it to ``box.out_size``, as early as possible.
 
     For ``yuv420p`` streams (nearly all H.264/HEVC surgery videos) the crop and resize happen on the Y, U, V
@@ -290,7 +292,8 @@ def read_frames(path: str | os.PathLike, indices: Iterable[int], *, size: tuple[
             got[i] = frame
     missing = sorted(need - got.keys())
     if missing:
-        raise VideoError(f"{path}: frame {missing[0]} is beyond the end of the video ({len(got) and max(got) + 1} frames)")
+        raise VideoError(f"{path}: frame {missing[0]} is beyond the end of the video "
+                         f"({len(got) and max(got) + 1} frames)")
     return np.stack([got[i] for i in want])
 
 
@@ -315,7 +318,7 @@ class VideoWriter:
         self._stream = None
         self.frames_written = 0
 
-    def __enter__(self) -> "VideoWriter":
+    def __enter__(self) -> VideoWriter:
         self._tmp = self._ctx.__enter__()
         return self
 

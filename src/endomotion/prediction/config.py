@@ -19,7 +19,8 @@ class PredictorTrainConfig:
     # model
     backbone: str = "resnet34"                 # resnet18 | resnet34 | resnet50
     input_size: tuple[int, int] = (240, 320)   # (H, W) the predictor sees (targets stay in 240x320 pixels)
-    history: bool = False                      # also feed the N-1 recall motions to the predictor (ours, not the paper's)
+    # also feed the N-1 recall motions to the predictor (ours, not the paper's)
+    history: bool = False
     # sequences
     recall: int = 14                           # N recall frames
     preview: int = 1                           # M preview frames (M > 1: cumulative multi-step targets)

@@ -96,7 +96,8 @@ class PredictionModule(L.LightningModule):
         train = stage == "train" and cfg.augment
         eye = torch.eye(3, dtype=torch.float64, device=recall.device).expand(b, 3, 3)
         if train:  # seeded per step, so a resumed run draws the same transforms
-            g = torch.Generator().manual_seed(hash((cfg.seed, self.current_epoch, self.global_step, self.global_rank)) % 2**62)
+            g = torch.Generator().manual_seed(
+                hash((cfg.seed, self.current_epoch, self.global_step, self.global_rank)) % 2**62)
             A = self.geometric.sample(b, WORK_SIZE, generator=g, device=recall.device)
         else:
             A = eye

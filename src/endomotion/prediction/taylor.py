@@ -6,8 +6,8 @@ With the recall motions ``d_1 .. d_K`` (``d_K`` the last, between the last two r
 * O(2): ``d_{K+1} = d_K + Δd_K + Δ²d_K / 2`` with ``Δ²d_K = d_K - 2 d_{K-1} + d_{K-2}``
 
 (a Taylor series whose derivatives are backward differences, as in the paper; it is exact for constant
-velocity, not for constant acceleration). For ``M > 1`` preview steps the extrapolation is rolled out step by step and the steps are composed, so the
-baselines predict the same cumulative motions as the predictor.
+velocity, not for constant acceleration). For ``M > 1`` preview steps the extrapolation is rolled out step by step
+and the steps are composed, so the baselines predict the same cumulative motions as the predictor.
 """
 
 from __future__ import annotations

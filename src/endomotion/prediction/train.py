@@ -70,7 +70,8 @@ def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: Pr
         strategy=cfg.strategy, precision=resolve_precision(cfg.precision, cfg.accelerator),
         callbacks=[best, last, LearningRateMonitor("epoch")], logger=loggers, deterministic=cfg.deterministic,
         limit_train_batches=cfg.limit_train_batches, limit_val_batches=cfg.limit_val_batches,
-        check_val_every_n_epoch=cfg.val_every, reload_dataloaders_every_n_epochs=1,  # per-epoch seeded samplers: exact resume
+        check_val_every_n_epoch=cfg.val_every,
+        reload_dataloaders_every_n_epochs=1,  # per-epoch seeded samplers: exact resume
         enable_progress_bar=cfg.progress_bar, log_every_n_steps=10, enable_model_summary=False,
         num_sanity_val_steps=0)
     resume = ckdir / "last.ckpt"
@@ -81,8 +82,8 @@ def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: Pr
         load_state_dict_checked(module.model, sd, src)
         meta = {"dn": cfg.dn, "dc": cfg.dc, "input_size": list(cfg.input_size), "sigma": dm.sigma,
                 "trained_on": str(Path(db).resolve().name), "targets": cfg.targets, "estimator": cfg.estimator,
-                "command": command or " ".join(sys.argv), "best": {"monitor": monitor,
-                                                                    "value": float(best.best_model_score or float("nan"))},
+                "command": command or " ".join(sys.argv),
+                "best": {"monitor": monitor, "value": float(best.best_model_score or float("nan"))},
                 "epochs": int(state["epoch"]) + 1}
         save_predictor(out / "predictor.pt", module.model, meta)
     return out

@@ -31,15 +31,15 @@ class RichProgress(Progress):
 
     def __init__(self, *, enabled: bool | None = None):
         from rich.console import Console
-        from rich.progress import (BarColumn, MofNCompleteColumn, Progress as _P, TextColumn, TimeElapsedColumn,
-                                   TimeRemainingColumn)
+        from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+        from rich.progress import Progress as _P
 
         self.console = Console(stderr=True)
         self.enabled = sys.stderr.isatty() if enabled is None else enabled
         self._p = _P(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                      TimeRemainingColumn(), console=self.console, disable=not self.enabled)
 
-    def __enter__(self) -> "RichProgress":
+    def __enter__(self) -> RichProgress:
         self._p.__enter__()
         return self
 

@@ -21,7 +21,8 @@ __all__ = ["write_report", "library_commit", "find_figures"]
 _CSS = """
 body { font-family: system-ui, -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; margin: 2em auto;
        max-width: 1100px; padding: 0 1em; color: #222; line-height: 1.4; }
-h1 { font-size: 1.6em; margin-bottom: 0.2em; } h2 { font-size: 1.2em; margin-top: 1.6em; border-bottom: 1px solid #ddd; }
+h1 { font-size: 1.6em; margin-bottom: 0.2em; } \
+h2 { font-size: 1.2em; margin-top: 1.6em; border-bottom: 1px solid #ddd; }
 table { border-collapse: collapse; margin: 0.6em 0; font-size: 0.92em; }
 th, td { border: 1px solid #ccc; padding: 0.3em 0.7em; text-align: right; }
 th { background: #f2f2f2; } td:first-child, th:first-child { text-align: left; }
@@ -138,7 +139,8 @@ def write_report(run_dir: Path, *, title: str = "endomotion report") -> tuple[Pa
     h: list[str] = ["<!DOCTYPE html>", '<html lang="en">', "<head>", '<meta charset="utf-8">',
                     '<meta name="viewport" content="width=device-width, initial-scale=1">',
                     f"<title>{e(title)}</title>", f"<style>{_CSS}</style>", f"<script>{_SCRIPT}</script>",
-                    "</head>", "<body>", f"<h1>{e(title)}</h1>", f'<p class="meta">{e(run_dir.name)} · {e(created)}</p>',
+                    "</head>", "<body>", f"<h1>{e(title)}</h1>",
+                    f'<p class="meta">{e(run_dir.name)} · {e(created)}</p>',
                     "<h2>Results</h2>", *_html_results(results, "results-table")]
     if wil:
         h += ["<p>Paired Wilcoxon signed-rank tests:</p>", '<table id="wilcoxon-table">',
@@ -156,7 +158,8 @@ def write_report(run_dir: Path, *, title: str = "endomotion report") -> tuple[Pa
         h.append(f'<figure><img class="figure-img" src="data:image/png;base64,{data}" alt="{e(name)}">'
                  f"<figcaption>{e(name)}</figcaption></figure>")
     h.append("<h2>Configuration</h2>")
-    h.append(f'<pre id="config">{e(config)}</pre>' if config is not None else "<p>No config.yaml in the run directory.</p>")
+    h.append(f'<pre id="config">{e(config)}</pre>' if config is not None
+             else "<p>No config.yaml in the run directory.</p>")
     h += ["<h2>Versions and ids</h2>", '<table id="ids-table">', "<tbody>"]
     h += [f"<tr><th>{e(k)}</th><td>{e(v)}</td></tr>" for k, v in [*ids, ("machine and versions", versions)]]
     h += ["</tbody>", "</table>", "</body>", "</html>", ""]
@@ -172,7 +175,8 @@ def write_report(run_dir: Path, *, title: str = "endomotion report") -> tuple[Pa
           ["No figures (PNG files) in the run directory."]
     md += ["", "## Configuration", ""]
     md += ["```yaml", config.rstrip("\n"), "```"] if config is not None else ["No config.yaml in the run directory."]
-    md += ["", "## Versions and ids", ""] + [f"- {k}: {v}" for k, v in ids] + [f"- machine and versions: {versions}", ""]
+    md += (["", "## Versions and ids", ""] + [f"- {k}: {v}" for k, v in ids]
+           + [f"- machine and versions: {versions}", ""])
 
     html_path, md_path = run_dir / "report.html", run_dir / "report.md"
     atomic_write_text(html_path, "\n".join(h))

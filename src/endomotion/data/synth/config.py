@@ -25,11 +25,13 @@ class CameraPolicy:
     half-diagonal of the crop region (the 4:3 box that ``prepare`` takes) unless noted."""
 
     recenter_threshold: float = 0.35  # tip farther than this from the crop centre starts the reaction clock
-    reaction_delay: tuple[float, float] = (0.3, 0.8)  # s the tip must stay off-centre before the camera moves (per event)
+    # s the tip must stay off-centre before the camera moves (per event)
+    reaction_delay: tuple[float, float] = (0.3, 0.8)
     pan_duration: tuple[float, float] = (0.6, 1.6)  # s of a re-centring move (minimum-jerk); longer pans take longer
     recenter_residual: float = 0.08  # the tip ends up within this distance of the centre after re-centring
     min_move: float = 0.04  # a re-centring that would move the tip by less than this is not done
-    zoom_in_after: tuple[float, float] = (1.5, 4.0)  # s of still camera with the active tool working before a zoom-in may come
+    # s of still camera with the active tool working before a zoom-in may come
+    zoom_in_after: tuple[float, float] = (1.5, 4.0)
     zoom_in_prob: float = 0.5  # probability that such an opportunity is taken (else wait again)
     zoom_out_distance: float = 0.6  # a re-centring from farther than this may also zoom out ...
     zoom_out_prob: float = 0.6  # ... with this probability when zoomed in (magnification > 1) ...
@@ -41,7 +43,8 @@ class CameraPolicy:
     roll_deg: tuple[float, float] = (2.0, 6.0)  # size of one roll change, degrees
     roll_max_deg: float = 10.0  # |roll| limit, degrees
     initial_roll_deg: float = 3.0  # the start roll is drawn in +-this, degrees
-    tilt: float = 0.02  # perspective: relative scale change across the half-width when panned fully sideways (0 = similarity)
+    # perspective: relative scale change across the half-width when panned fully sideways (0 = similarity)
+    tilt: float = 0.02
 
 
 @dataclass
@@ -60,7 +63,8 @@ class ToolMotion:
     stroke: float = 0.015  # back-and-forth working stroke along the shaft (frame widths)
     width: float = 0.042  # shaft width at the tip at zoom 1 (frame widths)
     jaw_rate: tuple[float, float] = (0.15, 0.6)  # jaw open/close cycles per second
-    dark_shaft_prob: float = 0.3  # probability of a black (insulated) shaft with metallic jaws instead of a metallic one
+    # probability of a black (insulated) shaft with metallic jaws instead of a metallic one
+    dark_shaft_prob: float = 0.3
 
 
 CAMERA_MODES = ("policy", "still")
@@ -125,7 +129,7 @@ class SynthConfig:
         return to_dict(self)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any] | None) -> "SynthConfig":
+    def from_dict(cls, d: dict[str, Any] | None) -> SynthConfig:
         """Build from a plain (YAML/JSON) dict; unknown keys raise :class:`ConfigError`."""
         return from_dict(cls, d or {}, where="synth")
 

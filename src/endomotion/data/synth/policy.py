@@ -136,7 +136,7 @@ class Scene:
     frame_width: int
 
     @classmethod
-    def for_crop(cls, config: SynthConfig, box: CropBox) -> "Scene":
+    def for_crop(cls, config: SynthConfig, box: CropBox) -> Scene:
         crop_c = np.array([box.x0 + box.w / 2.0 - 0.5, box.y0 + box.h / 2.0 - 0.5])
         return cls(_Geometry(config, crop_c), crop_c, 0.5 * math.hypot(box.w, box.h), float(config.fps),
                    config.size[1])
@@ -306,7 +306,7 @@ class Instruments:
 
     @classmethod
     def place(cls, scene: Scene, motion: ToolMotion, policy: CameraPolicy, n_tools: int,
-              r_layout: np.random.Generator, r_tool: np.random.Generator, camera: np.ndarray) -> "Instruments":
+              r_layout: np.random.Generator, r_tool: np.random.Generator, camera: np.ndarray) -> Instruments:
         """Draw the trocar directions (layout stream) and build ``n_tools`` (1 or 2) tools (tool stream)."""
         dirs = [r_layout.uniform(*d) for d in TROCAR_DIRECTIONS]
         if r_layout.random() < TROCAR_SWAP_PROB:

@@ -60,7 +60,7 @@ def _procedural_world(shape: tuple[int, int], rng: np.random.Generator, u: float
     hg, wg = int(round(h * gs)), int(round(w * gs))
     ug = u * gs
     big = 1280 * ug
-    jit = lambda c, s=0.05: np.clip(np.asarray(c) * (1 + rng.normal(0, s, 3)), 0, 1).astype(np.float32)  # noqa: E731
+    jit = lambda c, s=0.05: np.clip(np.asarray(c) * (1 + rng.normal(0, s, 3)), 0, 1).astype(np.float32)
     tissue = jit((0.55, 0.22, 0.23))
     liver = jit((0.42, 0.12, 0.13))
     conn = jit((0.84, 0.64, 0.66))
@@ -126,7 +126,8 @@ def _procedural_world(shape: tuple[int, int], rng: np.random.Generator, u: float
         big_spot = rng.random() < 0.3
         for _ in range(int(rng.integers(3, 16))):
             p = cc + rng.normal(0, spread, 2)
-            ax = max(1, int(round(rng.uniform(0.8, 4.0) * u * (rng.uniform(2, 5) if big_spot and rng.random() < 0.3 else 1))))
+            ax = max(1, int(round(rng.uniform(0.8, 4.0) * u
+                                  * (rng.uniform(2, 5) if big_spot and rng.random() < 0.3 else 1))))
             ay = max(1, int(round(ax * rng.uniform(0.4, 1.0))))
             cv2.ellipse(smask, (int(p[0]), int(p[1])), (ax, ay), float(rng.uniform(0, 180)), 0, 360, 255, -1,
                         cv2.LINE_AA)
@@ -144,7 +145,7 @@ def _draw_vessel(mask: np.ndarray, rng: np.random.Generator, u: float, p: np.nda
     steps = max(2, int(length / seg))
     pts = [p.copy()]
     dang = 0.0
-    for s in range(steps):
+    for _ in range(steps):
         dang = 0.5 * dang + rng.normal(0, 0.08)
         ang += dang
         p = p + seg * np.array([math.cos(ang), math.sin(ang)])
@@ -221,7 +222,8 @@ def _inner_region(img: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(img[b.y0 : b.y0 + b.h, b.x0 : b.x0 + b.w])
 
 
-def _mosaic_world(images: list[np.ndarray], shape: tuple[int, int], rng: np.random.Generator, frame_w: int) -> np.ndarray:
+def _mosaic_world(images: list[np.ndarray], shape: tuple[int, int], rng: np.random.Generator,
+                  frame_w: int) -> np.ndarray:
     """Tile images (random scale, flip, rotation) with feathered blending over a world of ``shape``."""
     h, w = shape
     acc = np.zeros((h, w, 3), dtype=np.float32)

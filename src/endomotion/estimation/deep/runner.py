@@ -41,7 +41,7 @@ class _NetRunner:
     def _run(self, a: Tensor, b: Tensor) -> Tensor:  # (n, 3, h, w) at input_size on device -> (n, 4, 2)
         raise NotImplementedError
 
-    def to(self, device: str | torch.device) -> "_NetRunner":
+    def to(self, device: str | torch.device) -> _NetRunner:
         """Move the network to ``device`` (e.g. where Lightning placed a module that holds this estimator)."""
         self.device = torch.device(device)
         self.amp_dtype = autocast_dtype(self.amp, self.device)
