@@ -10,8 +10,8 @@ Layout of a database directory::
 
 Frame file (``.jpgs``), little-endian::
 
-    b"EMJPGS01" | jpeg_0 | jpeg_1 | ... | jpeg_{n-1} | offsets uint64[n + 1] | \
-n uint64 | h uint32 | w uint32 | b"EMJPGIDX"
+    b"EMJPGS01" | jpeg_0 | jpeg_1 | ... | jpeg_{n-1}
+                | offsets uint64[n + 1] | n uint64 | h uint32 | w uint32 | b"EMJPGIDX"
 
 ``offsets[i]:offsets[i+1]`` are the bytes of frame ``i``. Files are written to a temporary name and renamed
 when complete, so a frame file either exists whole or not at all. JPEG at quality 90 with 4:2:0 chroma
