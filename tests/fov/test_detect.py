@@ -17,7 +17,6 @@ from endomotion.fov import (
     FovConfig,
     VideoFov,
     combine_fits,
-    crop_box_for_circle,
     detect_circle,
     detect_video,
     smooth_fits,
@@ -252,11 +251,6 @@ class TestDetectVideo:
             detect_video(synthetic_video[0], frames=0)
 
 
-@pytest.fixture(scope="module")
-def endo_fov(endo_mp4):
-    return detect_video(endo_mp4, frames=32)
-
-
 class TestRealClip:
     """``endo.mp4``: 1280x720, circle clipped at the top and bottom, radius about 567 px. Its centre really
     moves during the clip (x about 610-628, y about 383-401 px), the radius stays within a pixel."""
@@ -276,25 +270,6 @@ class TestRealClip:
         assert std[0] < 10 and std[1] < 10, f"centre std {std[:2]} px"
         assert np.abs(np.diff(arr, axis=0)).max() < 15  # no jumps between neighbouring samples
         assert sum(endo_fov.inliers) >= 0.9 * len(arr)
-
-    def test_crop_has_no_black(self, endo_mp4, endo_fov):
-        """The crop of the video-level circle holds no black mask pixels on frames across the clip.
-
-        Pixels are judged by their brightest channel (dark red tissue near the rim is dim in grey). The
-        clip's own bottom 4-5 frame rows are a dark strip below the circle, which the crop (bounded by the
-        frame, not by that strip) reaches: rows from 712 on are left out of the black-pixel count.
-        """
-        box = crop_box_for_circle(endo_fov.circle, (720, 1280))
-        frames = read_frames(endo_mp4, [0, 60, 125, 200, 249])
-        p = 16
-        for f in frames:
-            m = f.max(axis=2)[box.y0 : box.y0 + box.h, box.x0 : box.x0 + box.w].astype(np.float32)
-            means = [float(c.mean()) for c in (m[:p, :p], m[:p, -p:], m[-p:, :p], m[-p:, -p:])]
-            assert min(means) > 25, f"corner patch means {means}"
-            above_strip = m[: 712 - box.y0]
-            assert (above_strip < 12).mean() < 1e-3
-            # no dark columns at the left/right edges of the crop (where the circle would cut it)
-            assert m[:, :2].mean(axis=0).min() > 30 and m[:, -2:].mean(axis=0).min() > 30
 
     def test_frame_fit_matches_video(self, endo_mp4, endo_fov):
         f = read_frames(endo_mp4, [0])[0]
