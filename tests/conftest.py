@@ -1,4 +1,5 @@
-"""Shared fixtures: paths to the test data beside the checkout (skipped with a reason when absent)."""
+"""Shared fixtures (paths to the test data beside the checkout, skipped with a reason when absent; tiny DBs) and
+helpers used by several folders."""
 
 from __future__ import annotations
 
@@ -85,3 +86,19 @@ def last_motion_predictor(recall: int = 4, backbone: str = "resnet18"):
         h2.weight[:, :8] = eye
         h2.weight[:, 8:16] = -eye
     return m
+
+
+class MeanShift:
+    """A cheap, exact-answer estimator: duv_x = 100 * (mean(img_tn) - mean(img_t)); picklable."""
+
+    name = "meanshift"
+
+    def estimate(self, img_t, img_tn):
+        import torch
+
+        from endomotion.estimation.base import EstimatorOutput
+
+        d = (img_tn.mean(dim=(1, 2, 3)) - img_t.mean(dim=(1, 2, 3))) * 100
+        duv = torch.zeros(len(d), 4, 2)
+        duv[..., 0] = d[:, None]
+        return EstimatorOutput(duv, torch.ones(len(d), dtype=torch.bool))
