@@ -18,6 +18,7 @@ def test_needed_pairs():
 
 
 class TestTrainingStep:
+    @pytest.mark.slow  # 119-167 s each on 2 busy CPU cores
     @pytest.mark.parametrize("history", [False, True])
     def test_overfit_one_batch(self, pred_db, history):
         c = PredictorTrainConfig(**{**TINY, "augment": False, "lam": 0.0, "history": history})
