@@ -100,7 +100,7 @@ class TestErrors:
         from endomotion.evaluation.evaluate import INPUTS, TARGETS
 
         sub = next(a for a in build_parser()._actions if a.dest == "command").choices
-        choices = lambda cmd, dest: tuple(next(a for a in sub[cmd]._actions if a.dest == dest).choices)  # noqa: E731
+        choices = lambda cmd, dest: tuple(next(a for a in sub[cmd]._actions if a.dest == dest).choices)
         assert choices("prepare", "dataset") == tuple(DATASETS) and choices("prepare", "crop") == CROP_MODES
         assert choices("estimate", "estimator") == ESTIMATORS == choices("bench-estimators", "estimators")
         assert choices("estimate", "split") == SPLITS == choices("evaluate", "split")
@@ -168,6 +168,7 @@ class TestWork:
 
     def test_fov_no_circle(self, tmp_path):
         import numpy as np
+
         from endomotion.io.video import write_video
         write_video(tmp_path / "flat.mp4", [np.full((120, 160, 3), 128, np.uint8)] * 3)
         r = run("fov", tmp_path / "flat.mp4")

@@ -6,8 +6,18 @@ from pathlib import Path
 
 import pytest
 
-from endomotion.config import (BASE_KEY, NAMESPACES, PRESET_ALIASES, deep_merge, from_dict, load_config, load_preset,
-                               parse_overrides, preset_names, to_dict)
+from endomotion.config import (
+    BASE_KEY,
+    NAMESPACES,
+    PRESET_ALIASES,
+    deep_merge,
+    from_dict,
+    load_config,
+    load_preset,
+    parse_overrides,
+    preset_names,
+    to_dict,
+)
 from endomotion.errors import ConfigError
 from endomotion.estimation.train import EstimatorTrainConfig
 from endomotion.prediction.config import PredictorTrainConfig

@@ -2,8 +2,13 @@
 
 import torch
 
-from endomotion.data.augment import (GeometricConfig, PhotometricConfig, SequenceGeometric, build_photometric,
-                                     conjugate_duv)
+from endomotion.data.augment import (
+    GeometricConfig,
+    PhotometricConfig,
+    SequenceGeometric,
+    build_photometric,
+    conjugate_duv,
+)
 from endomotion.geometry import warp_to_target
 
 SIZE = (48, 64)

@@ -4,8 +4,14 @@ import numpy as np
 import pytest
 import torch
 
-from endomotion.data.sequences import (SequenceDataset, SequenceIndex, SequenceSpec, anchor_mask, make_sampler,
-                                        sigma_from_table)
+from endomotion.data.sequences import (
+    SequenceDataset,
+    SequenceIndex,
+    SequenceSpec,
+    anchor_mask,
+    make_sampler,
+    sigma_from_table,
+)
 from endomotion.errors import MotionTableError, UsageError
 from endomotion.io.motion_table import MotionTable
 from endomotion.io.store import FrameStore, FrameWriter, VideoEntry

@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pytest
 import torch
 import torch.nn.functional as F
 
@@ -43,12 +42,3 @@ def make_db(root: Path, videos: dict[str, tuple[np.ndarray, dict]]) -> Path:
 
 def to_tensor(frames: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(frames).permute(0, 3, 1, 2).contiguous()
-
-
-@pytest.fixture()
-def db(tmp_path):
-    """A DB with a 20-frame still video (`still_a`, the endoscopic crops when present) and a 6-frame moving one."""
-    frames = scene_frames(20)
-    other = smooth_frames(6, seed=1)
-    return make_db(tmp_path / "db", {"still_a": (frames, {"synth": {"camera": "still"}}),
-                                     "moving": (other, {"synth": {"camera": "policy"}})})

@@ -13,7 +13,12 @@ import torch
 from endomotion.errors import EndomotionError
 from endomotion.estimation.base import Estimator
 from endomotion.estimation.features import (
-    FeatureEstimator, LoFTREstimator, _homography_duv, content_mask, make_feature_estimator, to_gray_uint8,
+    FeatureEstimator,
+    LoFTREstimator,
+    _homography_duv,
+    content_mask,
+    make_feature_estimator,
+    to_gray_uint8,
 )
 from endomotion.geometry import homography_to_duv, mean_pairwise_distance, warp_to_target
 

@@ -7,8 +7,6 @@ import torch
 from endomotion.estimation.pair_dataset import PairSampler, StillPairDataset
 from endomotion.io.store import FrameStore
 
-from .scenes import db  # noqa: F401  (fixture)
-
 
 def test_still_pair_dataset_and_sampler(db):
     segs = [("still_a", 2, 15)]

@@ -18,8 +18,6 @@ from endomotion.estimation.segments import (
 )
 from endomotion.io.motion_table import MotionTable, read_motion_table
 
-from .scenes import db  # noqa: F401  (fixture)
-
 
 def test_segments_from_db_and_csv(db, tmp_path):
     assert still_segments_from_db(db) == [("still_a", 0, 19)]

@@ -9,8 +9,8 @@ from ..conftest import MeanShift
 
 class TestBench:
     def test_bench_rows(self, tiny_db):
-        from endomotion.evaluation.bench import bench_estimators, format_bench
         from endomotion.estimation.features import make_feature_estimator
+        from endomotion.evaluation.bench import bench_estimators, format_bench
         rows = bench_estimators(tiny_db, {"sift_ransac": make_feature_estimator("sift"), "meanshift": MeanShift()},
                                 pairs=8)
         assert {r.estimator for r in rows} == {"sift_ransac", "meanshift"}
@@ -35,8 +35,8 @@ class TestBench:
         assert n == 0 and np.isnan(gain)
 
     def test_timing_only_rows_are_timed_not_scored(self, tiny_db):
-        from endomotion.evaluation.bench import bench_estimators, format_bench
         from endomotion.estimation.features import make_feature_estimator
+        from endomotion.evaluation.bench import bench_estimators, format_bench
         rows = bench_estimators(tiny_db, {"sift_ransac": make_feature_estimator("sift"), "meanshift": MeanShift()},
                                 pairs=8, timing_only=frozenset({"meanshift"}), timing_pairs=3)
         timed = [r for r in rows if r.estimator == "meanshift"]

@@ -62,7 +62,7 @@ class TestEvaluate:
 
         t = read_motion_table(pred_db / "truth.parquet")
         half = MotionTable(t.video, t.frame, t.step, t.duv * 0.5, t.valid)
-        run = lambda inputs: evaluate(pred_db, [ckpt], motion=half, config=EvaluateConfig(  # noqa: E731
+        run = lambda inputs: evaluate(pred_db, [ckpt], motion=half, config=EvaluateConfig(
             split="train", target="truth", inputs=inputs, num_workers=0))
         a, b = run("target"), run("estimator")
         torch.testing.assert_close(b.target, a.target)

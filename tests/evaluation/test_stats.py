@@ -9,8 +9,13 @@ import pytest
 import torch
 
 from endomotion.evaluation.stats import (
-    MOTION_CLASSES, classify_motion, format_distribution, motion_components, motion_distribution,
-    plot_distribution, sigma_of,
+    MOTION_CLASSES,
+    classify_motion,
+    format_distribution,
+    motion_components,
+    motion_distribution,
+    plot_distribution,
+    sigma_of,
 )
 from endomotion.geometry import homography_to_duv
 from endomotion.io.motion_table import MotionTable

@@ -6,8 +6,16 @@ import pytest
 import torch
 
 from endomotion.geometry import (
-    compose_duv, compose_sequence, duv_to_homography, homography_to_duv, image_corners, invert_duv, rescale_duv,
-    rescale_homography, warp_to_reference, warp_to_target,
+    compose_duv,
+    compose_sequence,
+    duv_to_homography,
+    homography_to_duv,
+    image_corners,
+    invert_duv,
+    rescale_duv,
+    rescale_homography,
+    warp_to_reference,
+    warp_to_target,
 )
 
 SIZE = (240, 320)

@@ -6,8 +6,14 @@ import pyarrow.parquet as pq
 import pytest
 
 from endomotion.errors import MotionTableError
-from endomotion.io.motion_table import (DUV_COLUMNS, MotionTable, find_motion_tables, motion_table_path,
-                                        read_motion_table, write_motion_table)
+from endomotion.io.motion_table import (
+    DUV_COLUMNS,
+    MotionTable,
+    find_motion_tables,
+    motion_table_path,
+    read_motion_table,
+    write_motion_table,
+)
 
 
 def table(n=6):

@@ -23,8 +23,9 @@ try:  # the package layout ...
     from endomotion.data.synth.fov import random_circle, render_fov_frame
     from endomotion.data.synth.render import _Renderer
 except ImportError:  # ... and the single-module one the hashes were recorded on
-    from endomotion.data.synth import _Renderer
     from endomotion.fov.synthetic import random_circle, render_fov_frame
+
+    from endomotion.data.synth import _Renderer
 
 SHARED = Path(__file__).resolve().parents[3] / ".." / "shared" / "data"
 CROPS = SHARED / "endo_crops_240x320.npy"
