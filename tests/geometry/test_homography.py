@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from endomotion.geometry import (
+from endomotion.geometry.homography import (
     compose_duv,
     compose_sequence,
     duv_to_homography,

@@ -6,15 +6,9 @@ offline motion table of a DB (:mod:`.offline`), and the estimator's training (:m
 Names are imported on first use, so that importing a light submodule does not load torch.
 """
 
-from importlib import import_module
+from ..utils.lazy import lazy_exports
 
-_LAZY = {"make_estimator": ".registry", "build_estimators": ".registry", "ESTIMATORS": ".registry",
-         "estimate_db": ".offline", "train_estimator": ".train"}
-
-__all__ = sorted(_LAZY)
-
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        return getattr(import_module(_LAZY[name], __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__, __all__ = lazy_exports(__name__, {
+    "make_estimator": ".registry", "build_estimators": ".registry", "ESTIMATORS": ".registry",
+    "estimate_db": ".offline", "train_estimator": ".train",
+})

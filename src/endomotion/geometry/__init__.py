@@ -1,35 +1,11 @@
-"""Geometry of camera motion: the one implementation of ``docs/conventions.md``."""
+"""Geometry of camera motion: the one implementation of ``docs/conventions.md``.
 
-from .homography import (
-    Size,
-    compose_duv,
-    compose_sequence,
-    duv_to_homography,
-    homography_to_duv,
-    image_corners,
-    invert_duv,
-    rescale_duv,
-    rescale_homography,
-    resize_images,
-    warp_to_reference,
-    warp_to_target,
-)
-from .metrics import center_displacement, corner_norm, mean_pairwise_distance
+:mod:`.homography` (four-point motion <-> homography, rescaling, composition, warping) and :mod:`.metrics`
+(MPD, corner norm, centre displacement); every public name of both is available from here.
+"""
 
-__all__ = [
-    "Size",
-    "center_displacement",
-    "compose_duv",
-    "compose_sequence",
-    "corner_norm",
-    "duv_to_homography",
-    "homography_to_duv",
-    "image_corners",
-    "invert_duv",
-    "mean_pairwise_distance",
-    "rescale_duv",
-    "rescale_homography",
-    "resize_images",
-    "warp_to_reference",
-    "warp_to_target",
-]
+from . import homography, metrics
+from .homography import *  # noqa: F403 - the public names are homography.__all__
+from .metrics import *  # noqa: F403 - and metrics.__all__
+
+__all__ = [*homography.__all__, *metrics.__all__]
