@@ -68,11 +68,13 @@ class TestErrors:
     def test_info_no_db(self, tmp_path):
         assert "no such database" in one_line_error(run("info", tmp_path / "db"), 1)
 
+    @pytest.mark.slow
     def test_stats_bad_table(self, tmp_path):
         p = tmp_path / "m.parquet"
         p.write_text("not parquet")
         assert "not a Parquet" in one_line_error(run("stats", p), 1)
 
+    @pytest.mark.slow
     def test_estimate_bad_weights(self, tmp_path):
         w = tmp_path / "w.pt"
         w.write_text("junk")
@@ -80,6 +82,7 @@ class TestErrors:
         r = run("estimate", tmp_path / "db", "--weights", w)
         assert r.returncode in (1, 2) and "Traceback" not in r.stderr
 
+    @pytest.mark.slow
     def test_deep_options_only_for_deep(self, tmp_path):
         r = run("estimate", tmp_path, "--estimator", "sift", "--refine", "1")
         assert "--refine apply to the deep estimator only" in one_line_error(r, 2)
@@ -113,10 +116,12 @@ class TestErrors:
                             "print('torch' in sys.modules, file=sys.stderr)"], capture_output=True, text=True, timeout=300)
         assert r.stderr.strip().endswith("False"), r.stderr
 
+    @pytest.mark.slow
     def test_loftr_without_weights(self, tmp_path):
         r = run("estimate", tmp_path, "--estimator", "loftr")
         assert "--weights" in one_line_error(r, 1)
 
+    @pytest.mark.slow
     def test_config_errors_name_the_key(self, tmp_path):
         r = run("train", tmp_path, "--motion", tmp_path / "m.parquet", "--set", "geometric.hlip=0")
         assert one_line_error(r, 2).startswith("error: geometric.hlip: unknown option (known: hflip, vflip")
@@ -128,6 +133,7 @@ class TestErrors:
 
 
 class TestWork:
+    @pytest.mark.slow
     def test_synth_prepare_info_fov(self, tmp_path):
         r = run("synth", tmp_path / "v", "--videos", "1", "--seconds", "1", "--size", "320x180")
         assert r.returncode == 0, r.stderr
@@ -174,6 +180,7 @@ class TestWork:
         r = run("fov", tmp_path / "flat.mp4")
         assert r.returncode == 0 and json.loads(r.stdout) == {"circle": None}
 
+    @pytest.mark.slow
     def test_bench_estimators_one_row_set_per_weights_file(self, tmp_path, tiny_db, capsys):
         from endomotion.estimation.deep import homography_net18, save_estimator
 

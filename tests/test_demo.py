@@ -6,8 +6,9 @@ import pytest
 
 from endomotion.cli import main
 
+pytestmark = pytest.mark.slow  # training end to end: left out of `make test-fast`
 
-@pytest.mark.slow
+
 def test_quick_demo(tmp_path):
     assert main(["demo", "--quick", "--out", str(tmp_path)]) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())

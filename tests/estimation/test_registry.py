@@ -15,6 +15,7 @@ def weights(tmp_path_factory):
 
 
 class TestBuildEstimators:
+    @pytest.mark.slow
     def test_one_deep_row_per_combination(self, weights):
         s = build_estimators(["deep"], weights=weights, amp=["none", "bf16"], refine=[0, 1])
         assert isinstance(s, EstimatorSet) and len(s.estimators) == 8 and not s.timing_only and not s.notes

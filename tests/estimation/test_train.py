@@ -77,6 +77,7 @@ def test_consistency_uses_the_exact_inverse():
     assert torch.isfinite(pb.grad).all() and pb.grad.abs().sum() > 0
 
 
+@pytest.mark.slow
 def test_overfit_one_batch():
     torch.manual_seed(0)
     frames = to_tensor(scene_frames(8))
@@ -97,6 +98,7 @@ def test_overfit_one_batch():
 
 # ------------------------------------------------------------------------------------------------ training
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")
+@pytest.mark.slow
 def test_train_estimator_tiny_run(tmp_path):
     frames = scene_frames(20)
     db = tmp_path / "db"

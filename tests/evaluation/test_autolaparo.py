@@ -47,6 +47,7 @@ def al_db(pred_db):
 
 
 class TestEvaluate:
+    @pytest.mark.slow
     def test_truth_classifies_perfectly(self, al_db, tmp_path):
         ck = tmp_path / "p.pt"
         save_predictor(ck, MotionPredictor("resnet18", recall=4), {"dn": 2, "input_size": [48, 64], "sigma": 1.0})
@@ -69,6 +70,7 @@ class TestEvaluate:
         plot_displacements(res, tmp_path / "box.png")
         assert (tmp_path / "box.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
+    @pytest.mark.slow
     def test_bad_input(self, al_db, tmp_path):
         ck = tmp_path / "p.pt"
         save_predictor(ck, MotionPredictor("resnet18", recall=4), {"dn": 2, "input_size": [48, 64], "sigma": 1.0})

@@ -88,6 +88,7 @@ class TestEvaluate:
 
 
 class TestFiguresAndReport:
+    @pytest.mark.slow
     def test_evaluate_cli_writes_figures_and_report(self, pred_db, ckpt, tmp_path):
         from endomotion.cli import main
         out = tmp_path / "eval"

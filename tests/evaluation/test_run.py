@@ -37,6 +37,7 @@ class TestEvaluationResult:
 
 
 class TestRunEvaluation:
+    @pytest.mark.slow
     def test_writes_what_evaluate_wrote(self, pred_db, ckpt, tmp_path):
         out = tmp_path / "eval"
         run = run_evaluation(pred_db, [ckpt], motion=pred_db / "truth.parquet", out=out, config=_config(target="truth"))
@@ -49,6 +50,7 @@ class TestRunEvaluation:
         assert (out / "results.md").read_text() == format_results(run.evaluation.results) + "\n"
         assert format_run(run) == format_results(run.evaluation.results)
 
+    @pytest.mark.slow
     def test_same_numbers_as_evaluate(self, pred_db, ckpt, tmp_path):
         cfg = _config(target="truth")
         run = run_evaluation(pred_db, [ckpt], motion=pred_db / "truth.parquet", out=tmp_path / "a", config=cfg,
@@ -59,6 +61,7 @@ class TestRunEvaluation:
             np.testing.assert_array_equal(run.evaluation.per_sequence[k], ev.per_sequence[k])
         torch.testing.assert_close(run.evaluation.predictions["r18"], ev.predictions["r18"])
 
+    @pytest.mark.slow
     def test_demo_options(self, pred_db, ckpt, tmp_path):
         """vs_estimator beside the truth target, training curves and extra figures before the report."""
         from endomotion.viz.plots import plot_results_bars

@@ -11,6 +11,8 @@ from endomotion.prediction.train import train_predictor
 
 from ..conftest import TINY
 
+pytestmark = pytest.mark.slow  # training end to end: left out of `make test-fast`
+
 
 def cfg(tmp_path, **kw):
     return {**TINY, "out_dir": str(tmp_path / "run"), **kw}

@@ -13,6 +13,7 @@ from endomotion.io.motion_table import read_motion_table
 from .conftest import SMALL, warp_errors, world_center
 
 
+@pytest.mark.slow
 def test_ground_truth_aligns_decoded_frames(clean_scripted):
     v, frames = clean_scripted
     table = read_motion_table(v.motion_path)
@@ -28,6 +29,7 @@ def test_ground_truth_aligns_decoded_frames(clean_scripted):
         assert e[:, 0].mean() < off[:, 0].mean(), shift
 
 
+@pytest.mark.slow
 def test_ground_truth_with_tools_and_deformation(busy_scripted):
     v, frames = busy_scripted
     table = read_motion_table(v.motion_path)

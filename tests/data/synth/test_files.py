@@ -73,6 +73,7 @@ def test_still_mode(tmp_path):
     assert min(diffs) > 0.5  # the scene moves although the camera does not
 
 
+@pytest.mark.slow
 def test_determinism(tmp_path):
     cfg = SynthConfig(size=SMALL, seconds=1.2, n_tools=1)
     a = synthesize_video(tmp_path / "a", "v", cfg, seed=11)
