@@ -376,7 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("estimate", help="estimate camera motion of every frame pair of a database -> motion table",
                        formatter_class=fmt)
     s.add_argument("db", type=Path)
-    _add_choice(s, "--estimator", choices=ESTIMATORS, default="deep")
+    _add_choice(s, "--estimator", choices=ESTIMATORS, default="deep", help="motion estimator")
     s.add_argument("--weights", help="deep: estimator checkpoint or the authors' TorchScript file (default: shipped); "
                                      "loftr: kornia LoFTR weights (required)")
     s.add_argument("--step", type=_positive_int, default=5, help="frame step dn of the pairs (t, t+dn)")
