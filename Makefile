@@ -33,7 +33,8 @@ lint: $(STAMP)
 clean:
 	rm -rf demo-run .pytest_cache build src/*.egg-info
 
-# Reproduce the shipped estimator checkpoint (src/endomotion/weights/estimator_default.pt) on a CPU, in three stages:
+# Retrain the shipped estimator checkpoint (src/endomotion/weights/estimator_default.pt) on a CPU, in three stages
+# (the shipped file predates the kornia photometric augmentation of pairs: a rerun gives close, not equal, weights):
 # stage 1 (preset estimator/default: rho = 32 px, float32, 600 steps, ~34 min on 2 cores), stage 2 (preset
 # estimator/finetune: rho = 48 px + camera-motion prior, bf16 autocast, 3000 steps, ~67 min on 2 cores with
 # AVX512-BF16), stage 3 (preset estimator/shading: + camera-fixed shading, 3600 steps, ~80 min).

@@ -72,3 +72,14 @@ class TestResultsTable:
     def test_tolerates_missing_subsets(self):
         t = results_table({"subsets": {"all": {"methods": {"m": {"mean": 1.0, "std": 0.5, "vs_taylor_o1": 0.0}}}}})
         assert t.rows == [["m", "nan ± nan", "+nan %", "1.00 ± 0.50", "+0.0 %"]]
+
+    def test_report_layout_adds_the_median_of_each_subset(self):
+        t = results_table(RESULTS, median=True)
+        assert t.header == ("method", "anchor MPD (mean ± std)", "median", "vs O(1)", "all MPD (mean ± std)", "median",
+                            "vs O(1)")
+        plain = results_table(RESULTS)
+        for row, short in zip(t.rows, plain.rows):
+            assert [row[0], row[1], row[3], row[4], row[6]] == short
+            assert row[2] == f"{RESULTS['subsets']['anchor']['methods'][row[0]]['median']:.2f}"
+        assert sum(map(sum, t.best)) == sum(map(sum, plain.best))
+

@@ -38,7 +38,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from ..errors import EndomotionError
+from ..errors import EndomotionError, first_line
 from ..geometry import homography_to_duv
 from .base import EstimatorOutput, check_pair
 
@@ -306,7 +306,7 @@ def _load_loftr_state(path: Path) -> dict:
         obj = torch.load(path, map_location="cpu", weights_only=True)
     except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError, OSError, AttributeError, ImportError) as e:
         why = ("it holds objects other than tensors, which torch.load(weights_only=True) refuses"
-               if "weights only load failed" in str(e).lower() else _first_line(e)[:160])
+               if "weights only load failed" in str(e).lower() else first_line(e))
         raise EndomotionError(f"{path}: not a torch checkpoint of LoFTR weights ({why})") from None
     state = obj.get("state_dict", obj) if isinstance(obj, dict) else None
     if not isinstance(state, dict) or not state or not all(isinstance(v, Tensor) for v in state.values()):
@@ -393,7 +393,7 @@ class LoFTREstimator:
             try:
                 model.load_state_dict(state, strict=True)
             except RuntimeError as e:  # pragma: no cover - _check_loftr_state catches key and shape mismatches
-                raise EndomotionError(f"{path}: not LoFTR weights ({_first_line(e)[:160]})") from None
+                raise EndomotionError(f"{path}: not LoFTR weights ({first_line(e)})") from None
         self.weights = path
         self.model = model.eval().to(self.device)
 
@@ -481,8 +481,3 @@ def _inside(mask: np.ndarray, pts: np.ndarray) -> np.ndarray:
     xi = np.clip(np.rint(pts[:, 0]).astype(int), 0, w - 1)
     yi = np.clip(np.rint(pts[:, 1]).astype(int), 0, h - 1)
     return mask[yi, xi]
-
-
-def _first_line(e: BaseException) -> str:
-    lines = [s.strip() for s in str(e).splitlines() if s.strip()]
-    return lines[0] if lines else type(e).__name__

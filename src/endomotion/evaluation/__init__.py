@@ -9,6 +9,6 @@ from ..utils.lazy import lazy_exports
 
 __getattr__, __all__ = lazy_exports(__name__, {
     "run_evaluation": ".run", "EvaluationRun": ".run",
-    "evaluate": ".evaluate", "EvaluateConfig": ".evaluate", "EvaluationResult": ".evaluate",
+    "EvaluateConfig": ".evaluate", "EvaluationResult": ".evaluate",
     "run_estimator_bench": ".bench",
 })

@@ -14,6 +14,8 @@ __all__ = ["ResultsTable", "results_table", "results_caption", "results_counts",
 
 SUBSETS = ("anchor", "all")
 HEADER = ("method", "anchor MPD (mean ± std)", "vs O(1)", "all MPD (mean ± std)", "vs O(1)")
+HEADER_WITH_MEDIAN = ("method", "anchor MPD (mean ± std)", "median", "vs O(1)", "all MPD (mean ± std)", "median",
+                      "vs O(1)")
 
 
 @dataclass(frozen=True)
@@ -55,8 +57,13 @@ def _vs_o1(e: dict) -> str:
     return f"{100 * e.get('vs_taylor_o1', float('nan')):+.1f} %"
 
 
-def results_table(results: dict) -> ResultsTable:
-    """Rows ``method | anchor mean ± std | vs O(1) | all mean ± std | vs O(1)`` of ``results.json``."""
+def _median(e: dict) -> str:
+    return f"{e.get('median', float('nan')):.2f}"
+
+
+def results_table(results: dict, *, median: bool = False) -> ResultsTable:
+    """Rows ``method | anchor mean ± std | vs O(1) | all mean ± std | vs O(1)`` of ``results.json``; with
+    ``median`` each subset also gets its median MPD after the mean (the report's layout)."""
     sub = results.get("subsets", {})
     methods = {s: sub.get(s, {}).get("methods", {}) for s in SUBSETS}
     best = {}
@@ -69,11 +76,12 @@ def results_table(results: dict) -> ResultsTable:
         row, fl = [m], [False]
         for s in SUBSETS:
             e = methods[s].get(m, {})
-            row += [_mean_std(e), _vs_o1(e)]
-            fl += [best[s] is not None and e.get("mean") == best[s], False]
+            is_best = best[s] is not None and e.get("mean") == best[s]
+            row += [_mean_std(e), _median(e), _vs_o1(e)] if median else [_mean_std(e), _vs_o1(e)]
+            fl += [is_best, False, False] if median else [is_best, False]
         rows.append(row)
         flags.append(fl)
-    return ResultsTable(HEADER, rows, flags)
+    return ResultsTable(HEADER_WITH_MEDIAN if median else HEADER, rows, flags)
 
 
 def results_caption(results: dict) -> str:

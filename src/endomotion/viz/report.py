@@ -98,13 +98,13 @@ def _read_results(run_dir: Path) -> dict:
 def _html_results(results: dict, table_id: str) -> list[str]:
     """Caption, results table (:mod:`~endomotion.evaluation.results_table`) and sequence counts as HTML lines."""
     e = html.escape
-    return [f"<p>{e(results_caption(results))}</p>", *results_table(results).html(table_id),
+    return [f"<p>{e(results_caption(results))}</p>", *results_table(results, median=True).html(table_id),
             f'<p class="meta">{e(results_counts(results))}</p>']
 
 
 def _md_results(results: dict) -> list[str]:
     """The same as Markdown lines."""
-    return [results_caption(results), "", *results_table(results).markdown(), "", results_counts(results)]
+    return [results_caption(results), "", *results_table(results, median=True).markdown(), "", results_counts(results)]
 
 
 def write_report(run_dir: Path, *, title: str = "endomotion report") -> tuple[Path, Path]:

@@ -17,15 +17,9 @@ import numpy as np
 import pytest
 
 from endomotion.data.synth import SynthConfig, camera_matrix, ground_truth_duv, simulate, synthesize_video, video_seeds
+from endomotion.data.synth.fov import random_circle, render_fov_frame
+from endomotion.data.synth.render import _Renderer
 from endomotion.io.motion_table import read_motion_table
-
-try:  # the package layout ...
-    from endomotion.data.synth.fov import random_circle, render_fov_frame
-    from endomotion.data.synth.render import _Renderer
-except ImportError:  # ... and the single-module one the hashes were recorded on
-    from endomotion.fov.synthetic import random_circle, render_fov_frame
-
-    from endomotion.data.synth import _Renderer
 
 SHARED = Path(__file__).resolve().parents[3] / ".." / "shared" / "data"
 CROPS = SHARED / "endo_crops_240x320.npy"

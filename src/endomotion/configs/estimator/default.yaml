@@ -1,6 +1,6 @@
 # Stage 1 of the estimator shipped in src/endomotion/weights/estimator_default.pt: a ResNet-18 at 120x160 (the
 # CPU-friendly choice), trained on CPU on synthetic still-camera laparoscopy (procedural tissue and tissue
-# mosaicked from ../shared/data/endo_crops_240x320.npy). Reproduce with `make estimator` (see docs/estimator.md).
+# mosaicked from ../shared/data/endo_crops_240x320.npy). Retrain with `make estimator` (see docs/estimator.md).
 # Batch 32, lr halved every lr_step epochs and seed 0 are EstimatorTrainConfig's defaults.
 backbone: resnet18
 input_size: [120, 160]
