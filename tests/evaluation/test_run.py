@@ -66,7 +66,7 @@ class TestRunEvaluation:
         """vs_estimator beside the truth target, training curves and extra figures before the report."""
         from endomotion.viz.plots import plot_results_bars
 
-        from ..viz.test_viz import _results, _write_metrics
+        from ..viz.samples import _results, _write_metrics
 
         extra = plot_results_bars(_results(), tmp_path / "motion_stats.png")
         out = tmp_path / "eval"

@@ -10,7 +10,7 @@ from endomotion.geometry import warp_to_target
 from endomotion.io.video import probe
 from endomotion.viz.blend import blend, prediction_blend, side_by_side, write_blend_png, write_blend_video
 
-from .conftest import PNG_MAGIC
+from .samples import PNG_MAGIC
 
 H, W = 60, 80
 

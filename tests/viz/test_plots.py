@@ -7,7 +7,7 @@ import pytest
 from endomotion.errors import EndomotionError
 from endomotion.viz.plots import plot_results_bars, plot_training_curves, read_metrics
 
-from .conftest import PNG_MAGIC, _results, _write_metrics
+from .samples import PNG_MAGIC, _results, _write_metrics
 
 
 def test_read_metrics_concatenates_versions(tmp_path):

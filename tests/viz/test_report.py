@@ -14,7 +14,7 @@ from endomotion.errors import EndomotionError
 from endomotion.viz.plots import plot_results_bars, plot_training_curves
 from endomotion.viz.report import write_report
 
-from .conftest import _results, _write_metrics
+from .samples import _results, _write_metrics
 
 
 @pytest.fixture
