@@ -62,6 +62,7 @@ class TestPrepare:
         assert e.crop_box["w"] == 320 and e.crop_box["h"] == 180 and e.circle is None
         assert corner_brightness(db, e.id) < 5  # black border kept
 
+    @pytest.mark.slow
     def test_resume_after_kill_gives_same_db(self, videos, tmp_path, monkeypatch):
         ref = tmp_path / "ref"
         prepare([videos], ref)
@@ -117,6 +118,7 @@ class TestPrepare:
         rep = prepare([d], tmp_path / "db")
         assert rep.prepared == ["clip1"] and set(rep.failed) == {"broken", "empty"}
 
+    @pytest.mark.slow
     def test_split_file(self, videos, tmp_path):
         sf = tmp_path / "split.json"
         sf.write_text(json.dumps({"train": ["clip0", "clip1", "clip2"], "val": ["clip3"], "test": ["clip4"]}))
@@ -175,6 +177,7 @@ class TestAutoLaparo:
 
 
 class TestRealClip:
+    @pytest.mark.slow
     def test_endo_mp4(self, endo_mp4, tmp_path):
         rep = prepare([endo_mp4], tmp_path / "db", PrepareConfig(dataset="generic"))
         db = FrameStore(tmp_path / "db")

@@ -36,6 +36,7 @@ class TestEstimateDB:
             np.testing.assert_allclose(t.duv[:, 0, 0], ref, atol=1e-3)
         assert not out.with_name(out.name + ".parts").exists()
 
+    @pytest.mark.slow
     def test_feature_estimator_in_workers(self, tiny_db, tmp_path):
         from endomotion.estimation.features import make_feature_estimator
         cfg = EstimateConfig(num_workers=2, progress=False, batch_size=4)

@@ -35,6 +35,7 @@ class TestEvaluate:
         assert {"video", "frame", "anchor", "taylor_o1", "taylor_o2", "r18"} <= set(t.column_names)
         assert "| r18 |" in paths["md"].read_text()
 
+    @pytest.mark.slow
     def test_history_predictor_sees_each_sequences_recall_motions(self, pred_db, tmp_path):
         """A predictor wired to repeat its last input motion must reproduce each sequence's last recall motion."""
         import torch
@@ -54,6 +55,7 @@ class TestEvaluate:
         torch.testing.assert_close(ev.predictions["o0"][:, 0], torch.from_numpy(np.nan_to_num(last)),
                                    atol=1e-3, rtol=1e-4)
 
+    @pytest.mark.slow
     def test_inputs_from_the_estimator(self, pred_db, ckpt):
         """target=truth, inputs=estimator: the extrapolated motions come from the --motion table, the target stays."""
         import torch

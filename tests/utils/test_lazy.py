@@ -15,6 +15,7 @@ def test_names_resolve_and_unknown_ones_raise():
         getattr_("nothing")
 
 
+@pytest.mark.slow
 def test_packages_export_their_flows_without_loading_torch_on_import():
     code = ("import sys, endomotion.evaluation, endomotion.estimation\n"
             "print('torch' in sys.modules)\n"

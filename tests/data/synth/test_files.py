@@ -60,6 +60,7 @@ def test_outputs_exist_with_right_shapes(policy_video):
     np.testing.assert_allclose(ground_truth_duv(T, cfg.step, v.crop_box), table.duv, atol=1e-4)
 
 
+@pytest.mark.slow
 def test_still_mode(tmp_path):
     cfg = SynthConfig(size=SMALL, seconds=2.0, camera="still", n_tools=2, noise=0.0, flicker=0.0)
     v = synthesize_video(tmp_path, "still", cfg, seed=3)
@@ -97,6 +98,7 @@ def test_video_seeds_disjoint():
     assert video_seeds(1, 4) == s1 and video_seeds(1, 2) == s1[:2]
 
 
+@pytest.mark.slow
 def test_synthesize_resumes(tmp_path):
     cfg = SynthConfig(size=(180, 320), n_tools=1)
     calls = []

@@ -207,6 +207,7 @@ def test_policy_statistics(seed):
         assert e["start"] - e["trigger"] >= round(cfg.policy.reaction_delay[0] * cfg.fps) - 1
 
 
+@pytest.mark.slow
 def test_camera_stays_inside_the_world():
     cfg = SynthConfig(size=SMALL, seconds=60.0)
     for s in video_seeds(3, 3):

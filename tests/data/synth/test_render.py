@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 
 from endomotion.data.synth import SynthConfig, simulate
 from endomotion.data.synth.render import _Renderer
@@ -12,6 +13,7 @@ from endomotion.data.synth.render import _Renderer
 from .conftest import SMALL
 
 
+@pytest.mark.slow
 def test_overlay_only_outside_the_circle():
     cfg = SynthConfig(size=SMALL, seconds=0.2, noise=0.0, n_tools=1, circle_radius=(0.46, 0.5))
     tr = simulate(cfg, 3)

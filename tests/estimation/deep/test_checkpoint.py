@@ -21,6 +21,7 @@ from endomotion.estimation.deep import (
 )
 
 
+@pytest.mark.slow
 def test_checkpoint_recommends_inference_settings(tmp_path):
     net = homography_net18()
     p = save_estimator(tmp_path / "e.pt", net, {"input_size": (60, 80), "inference": {"amp": "bf16", "refine": 1}})
@@ -47,6 +48,7 @@ def test_load_weights_into_checks_the_backbone(tmp_path):
 
 
 
+@pytest.mark.slow
 def test_save_load_round_trip_full_and_half(tmp_path):
     torch.manual_seed(0)
     net = homography_net18().eval()
