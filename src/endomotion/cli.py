@@ -190,9 +190,11 @@ def cmd_estimate(args) -> int:
 
 def _deep_options(args) -> dict:
     """``--amp``/``--refine`` for the deep estimator (absent: the checkpoint's recommended settings)."""
-    if getattr(args, "estimator", "deep") != "deep":
+    from .estimation.registry import DEEP_ESTIMATORS
+
+    if getattr(args, "estimator", "deep") not in DEEP_ESTIMATORS:
         if args.amp is not None or args.refine is not None:
-            raise UsageError("--amp and --refine apply to the deep estimator only")
+            raise UsageError("--amp and --refine apply to the guided and deep estimators only")
         return {}
     return _given(amp=args.amp, refine=args.refine)
 
@@ -425,8 +427,10 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("estimate", help="estimate camera motion of every frame pair of a database -> motion table",
                        formatter_class=fmt)
     s.add_argument("db", type=Path)
-    _add_choice(s, "--estimator", choices=ESTIMATORS, default="deep", help="motion estimator")
-    s.add_argument("--weights", help="deep: estimator checkpoint or the authors' TorchScript file (default: shipped); "
+    _add_choice(s, "--estimator", choices=ESTIMATORS, default="guided",
+                help="motion estimator (guided: the deep network's motion refined by guided tracking; docs/estimator.md)")
+    s.add_argument("--weights", help="guided/deep: estimator checkpoint or the authors' TorchScript file (default: "
+                                     "shipped); "
                                      "loftr: kornia LoFTR weights (required)")
     s.add_argument("--step", type=_positive_int, default=5, help="frame step dn of the pairs (t, t+dn)")
     _add_deep_options(s)

@@ -140,10 +140,10 @@ def _plan(cfg: DemoConfig, *, seed: int, quick: bool, videos: list[Path] | None,
     from .data.synth import SynthConfig
 
     if estimator is None:
-        from .estimation.registry import default_estimator_path
+        from .estimation.registry import DEFAULT_ESTIMATOR, default_estimator_path
 
         weights = default_estimator_path()
-        estimator = ({"name": "deep", "weights_sha256": _file_sha256(weights)} if weights.is_file()
+        estimator = ({"name": DEFAULT_ESTIMATOR, "weights_sha256": _file_sha256(weights)} if weights.is_file()
                      else {"name": "sift", "weights_sha256": None})
     identities = _video_identities(videos) if videos else None
     common = {"version": version, "seed": seed, "quick": quick, "config": asdict(cfg)}

@@ -22,6 +22,9 @@ __all__ = ["Estimator", "EstimatorOutput", "check_pair", "network_of"]
 class EstimatorOutput:
     duv: Tensor    # (B, 4, 2) float32, pixels at the input resolution
     valid: Tensor  # (B,) bool
+    # (B,) float32: expected mean corner error in px (lower is better; NaN where not valid), or None where the
+    # estimator gives no confidence. ``valid`` stays the only gate.
+    err_px: Tensor | None = None
 
 
 @runtime_checkable

@@ -60,6 +60,13 @@ def _to_float(x: torch.Tensor) -> torch.Tensor:
     return x.float().div_(255.0)
 
 
+def _err_of(out: EstimatorOutput) -> torch.Tensor:
+    """The output's ``err_px`` on the CPU, NaN where the estimator gives none."""
+    if out.err_px is None:
+        return torch.full((out.duv.shape[0],), float("nan"))
+    return out.err_px.detach().float().cpu()
+
+
 class PairDataset(Dataset):
     """Pairs ``(video, t)`` of a DB; item: ``{"vid", "t", "frames" (2, 3, H, W) uint8}``, or, with a worker
     estimator, the estimate itself (``duv``, ``valid``) computed in the worker process."""
@@ -86,7 +93,7 @@ class PairDataset(Dataset):
         if self.worker_estimator is not None:
             with torch.inference_mode():
                 out = self.worker_estimator.estimate(_to_float(frames[:1]), _to_float(frames[1:]))
-            item.update(duv=out.duv[0].float(), valid=out.valid[0])
+            item.update(duv=out.duv[0].float(), valid=out.valid[0], err=_err_of(out)[0])
         else:
             item["frames"] = frames
         return item
@@ -127,10 +134,12 @@ class _EstimateModule(L.LightningModule):
 
     def predict_step(self, batch, batch_idx):
         if self.in_worker:
-            return {"vid": batch["vid"], "t": batch["t"], "duv": batch["duv"], "valid": batch["valid"]}
+            return {"vid": batch["vid"], "t": batch["t"], "duv": batch["duv"], "valid": batch["valid"],
+                    "err": batch["err"]}
         frames = _to_float(batch["frames"])
         out: EstimatorOutput = self.estimator.estimate(frames[:, 0], frames[:, 1])
-        return {"vid": batch["vid"], "t": batch["t"], "duv": out.duv.float().cpu(), "valid": out.valid.cpu()}
+        return {"vid": batch["vid"], "t": batch["t"], "duv": out.duv.float().cpu(), "valid": out.valid.cpu(),
+                "err": _err_of(out)}
 
 
 class _PartWriter(BasePredictionWriter):
@@ -161,10 +170,12 @@ class _PartWriter(BasePredictionWriter):
         t = np.array([r[0] for r in rows], dtype=np.int64)
         duv = np.stack([r[1] for r in rows]).astype(np.float32) if rows else np.zeros((0, 4, 2), np.float32)
         valid = np.array([r[2] for r in rows], dtype=bool)
+        err = np.array([r[3] for r in rows], dtype=np.float32)
         duv[~valid] = np.nan
+        err[~valid] = np.nan
         order = np.argsort(t, kind="stable")
         table = MotionTable(np.full(len(t), vid, dtype=object), t[order], self.ds.step, duv[order], valid[order],
-                            dict(self.meta))
+                            dict(self.meta), err[order] if np.isfinite(err).any() else None)
         write_motion_table(self.parts / f"{vid}.r{self.rank}of{self.world}.parquet", table)
 
     def write_on_batch_end(self, trainer, pl_module, prediction, batch_indices, batch, batch_idx, dataloader_idx=0):
@@ -172,9 +183,10 @@ class _PartWriter(BasePredictionWriter):
         ts = prediction["t"].tolist()
         duv = prediction["duv"].numpy()
         valid = prediction["valid"].numpy()
+        err = prediction["err"].numpy()
         touched = set()
         for k, vi in enumerate(vids):
-            self.buf[vi].append((ts[k], duv[k], bool(valid[k])))
+            self.buf[vi].append((ts[k], duv[k], bool(valid[k]), float(err[k])))
             touched.add(vi)
         for vi in touched:
             if len(self.buf[vi]) == self.expected[vi]:
@@ -198,7 +210,8 @@ def _complete_parts(parts: Path, vid: str) -> list[Path] | None:
     return None
 
 
-_RUNTIME = frozenset({"name", "device", "batch_size", "channels_last", "last_inliers", "meta", "weights"})
+_RUNTIME = frozenset({"name", "device", "batch_size", "channels_last", "last_inliers", "last_source", "meta",
+                      "weights"})
 """Estimator attributes that are not settings of its output (how and where it runs, what it last did)."""
 
 
@@ -214,6 +227,8 @@ def _settings(estimator) -> dict:
             v = list(v)  # input_size and the like
         if v is None or isinstance(v, (bool, int, float, str, list)):
             out[k] = v
+    if hasattr(estimator, "prior_settings"):  # the guided estimator: its prior's settings change its output too
+        out["prior"] = estimator.prior_settings
     return out
 
 

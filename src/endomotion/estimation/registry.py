@@ -1,4 +1,5 @@
-"""Build an estimator by name: ``deep`` (shipped or given weights), ``sift``, ``magsac``, ``orb``, ``loftr``."""
+"""Build an estimator by name: ``guided`` (the default: the deep network's motion refined by guided tracking),
+``deep`` (shipped or given weights), ``sift``, ``magsac``, ``orb``, ``loftr``."""
 
 from __future__ import annotations
 
@@ -10,9 +11,13 @@ from pathlib import Path
 from ..errors import EndomotionError, UsageError
 from .base import Estimator
 
-__all__ = ["ESTIMATORS", "EstimatorSet", "build_estimators", "make_estimator", "default_estimator_path"]
+__all__ = ["ESTIMATORS", "DEFAULT_ESTIMATOR", "DEEP_ESTIMATORS", "EstimatorSet", "build_estimators", "make_estimator", "default_estimator_path"]
 
-ESTIMATORS = ("deep", "sift", "magsac", "orb", "loftr")
+ESTIMATORS = ("guided", "deep", "sift", "magsac", "orb", "loftr")
+DEFAULT_ESTIMATOR = "guided"
+"""What ``estimate``, ``train --targets online``, the demo and ``evaluate`` use unless told otherwise."""
+DEEP_ESTIMATORS = ("guided", "deep")
+"""Estimators with a network (``--weights``, ``--amp`` and ``--refine`` apply to it)."""
 DEFAULT_WEIGHTS = "estimator_default.pt"
 
 
@@ -26,13 +31,17 @@ def make_estimator(name: str, *, weights: str | Path | None = None, device: str 
 
     Args:
         name: one of :data:`ESTIMATORS`.
-        weights: ``deep``: an endomotion estimator checkpoint, a Lightning checkpoint of ``train-estimator``,
+        weights: ``guided`` (its prior) and ``deep``: an endomotion estimator checkpoint, a Lightning checkpoint of ``train-estimator``,
             or the authors' TorchScript file (``h_est_48_resnet_34_*.pt``); default the shipped checkpoint.
             ``loftr``: kornia LoFTR weights (required, never downloaded).
         device: ``cpu``, ``cuda``, ``cuda:1``...
         kw: options of the estimator, e.g. ``amp``/``refine`` for ``deep``
             (:func:`~endomotion.estimation.deep.load_estimator`).
     """
+    if name == "guided":
+        from .guided import GuidedEstimator
+
+        return GuidedEstimator(make_estimator("deep", weights=weights, device=device, **kw))
     if name == "deep":
         from .deep import is_torchscript_file, load_authors_torchscript, load_estimator
 
@@ -91,14 +100,19 @@ def build_estimators(names: list[str], *, weights: list[str | Path] | None = Non
             else:
                 out.notes.append("loftr skipped (give --loftr-weights to include it, or --loftr-random to time it)")
             continue
-        if name == "deep":
+        if name in DEEP_ESTIMATORS:
             many = len(weights or []) > 1
             for w, a, r in itertools.product(weights or [None], amp or [None], refine or [None]):
                 e = make_estimator(name, weights=w, device=device,
                                    **{k: v for k, v in (("amp", a), ("refine", r)) if v is not None})
-                dtype = {None: "fp32", torch.bfloat16: "bf16", torch.float16: "fp16"}[e.amp_dtype]
-                passes = e.refine + 1
+                net = getattr(e, "prior", e)
+                dtype = {None: "fp32", torch.bfloat16: "bf16", torch.float16: "fp16"}[net.amp_dtype]
+                passes = net.refine + 1
                 label = f"{e.name} {Path(w).name}" if many else e.name
+                if name == "guided":
+                    label = f"{label} ({net.name}"
+                    out.estimators[f"{label}, {passes} pass{'es' if passes > 1 else ''}, {dtype})"] = e
+                    continue
                 out.estimators[f"{label} ({passes} pass{'es' if passes > 1 else ''}, {dtype})"] = e
             continue
         e = make_estimator(name, weights=loftr_weights if name == "loftr" else None, device=device)

@@ -10,6 +10,8 @@ frame      int64     index of frame ``t`` in the source video (its own frame rat
 step       int64     ``dn``: the pair is ``(frame, frame + step)``
 tl_x..bl_y float32   ``duv`` (TL, TR, BR, BL corners, each x then y) in pixels at 240x320
 valid      bool      optional; ``False`` where an estimator failed (``duv`` is then NaN)
+err_px     float32   optional; the estimator's expected mean corner error in px (lower is better; NaN where
+                     unknown). A confidence for downstream use, not a gate: ``valid`` is the only gate
 ========== ========= ==============================================================
 
 File metadata (Parquet key/value) records ``producer``, ``estimator``, ``resolution`` (``"240x320"``) and
@@ -51,6 +53,7 @@ class MotionTable:
         duv: ``(N, 4, 2)`` float32 in pixels at ``resolution``.
         valid: ``(N,)`` bool.
         metadata: str -> str (producer, estimator, resolution, convention, ...).
+        err_px: ``(N,)`` float32 expected mean corner error in px, or None (the estimator gives none).
     """
 
     video: np.ndarray
@@ -59,6 +62,7 @@ class MotionTable:
     duv: np.ndarray
     valid: np.ndarray
     metadata: dict[str, str] = field(default_factory=dict)
+    err_px: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.frame)
@@ -68,6 +72,8 @@ class MotionTable:
         self.duv = np.asarray(self.duv, dtype=np.float32).reshape(n, 4, 2)
         self.valid = (np.ones(n, dtype=bool) if self.valid is None
                       else np.broadcast_to(np.asarray(self.valid, dtype=bool), (n,)).copy())
+        if self.err_px is not None:
+            self.err_px = np.broadcast_to(np.asarray(self.err_px, dtype=np.float32), (n,)).copy()
         if not (len(self.video) == n == len(self.duv)):
             raise MotionTableError(f"motion table columns differ in length: video {len(self.video)}, "
                                    f"frame {n}, duv {len(self.duv)}")
@@ -85,7 +91,7 @@ class MotionTable:
     def select(self, mask: np.ndarray) -> MotionTable:
         """Rows where ``mask`` (bool ``(N,)`` or integer indices) holds."""
         return MotionTable(self.video[mask], self.frame[mask], self.step[mask], self.duv[mask], self.valid[mask],
-                           dict(self.metadata))
+                           dict(self.metadata), None if self.err_px is None else self.err_px[mask])
 
     def videos(self) -> list[str]:
         """Video ids in order of first appearance."""
@@ -115,10 +121,14 @@ class MotionTable:
         res = {t.metadata.get("resolution") for t in tables}
         if len(res) > 1:
             raise MotionTableError(f"motion tables at different resolutions: {sorted(res)}")
+        err = None  # kept where any table has it; NaN (unknown) for the rows of those that do not
+        if any(t.err_px is not None for t in tables):
+            err = np.concatenate([np.full(len(t), np.nan, np.float32) if t.err_px is None else t.err_px
+                                  for t in tables])
         return MotionTable(
             np.concatenate([t.video for t in tables]), np.concatenate([t.frame for t in tables]),
             np.concatenate([t.step for t in tables]), np.concatenate([t.duv for t in tables]),
-            np.concatenate([t.valid for t in tables]), dict(tables[0].metadata),
+            np.concatenate([t.valid for t in tables]), dict(tables[0].metadata), err,
         )
 
     def to_arrow(self) -> pa.Table:
@@ -131,6 +141,8 @@ class MotionTable:
         for j, name in enumerate(DUV_COLUMNS):
             cols[name] = pa.array(flat[:, j], type=pa.float32())
         cols["valid"] = pa.array(self.valid, type=pa.bool_())
+        if self.err_px is not None:
+            cols["err_px"] = pa.array(self.err_px, type=pa.float32())
         meta = {f"{_META_PREFIX}{k}": str(v) for k, v in self.metadata.items()}
         meta.setdefault(f"{_META_PREFIX}library_version", __version__)
         return pa.table(cols).replace_schema_metadata(meta)
@@ -159,6 +171,8 @@ class MotionTable:
                            axis=1).reshape(-1, 4, 2)
             valid = (table.column("valid").to_numpy(zero_copy_only=False).astype(bool) if "valid" in names
                      else np.ones(len(frame), dtype=bool))
+            err = (table.column("err_px").cast(pa.float32()).fill_null(float("nan")).to_numpy(zero_copy_only=False)
+                   if "err_px" in names else None)
         except (pa.ArrowInvalid, pa.ArrowTypeError, ValueError, TypeError) as e:
             raise MotionTableError(f"{source}: wrong column types ({e})") from None
         if any(v is None for v in video):
@@ -170,6 +184,8 @@ class MotionTable:
                                    f"(video {video[i]}, frame {frame[i]}); mark failures with valid=False")
         if (step <= 0).any():
             raise MotionTableError(f"{source}: step must be positive")
+        if err is not None and (err < 0).any():
+            raise MotionTableError(f"{source}: negative err_px (an expected error in px is >= 0; NaN = unknown)")
         if (frame < 0).any():
             raise MotionTableError(f"{source}: negative frame index {int(frame.min())}")
         _check_unique(video, frame, step, source)
@@ -184,7 +200,7 @@ class MotionTable:
         res = meta.get("resolution", "240x320").split("x")
         if len(res) != 2 or not all(x.isdigit() and int(x) > 0 for x in res):
             raise MotionTableError(f"{source}: metadata 'resolution' is {meta['resolution'][:20]!r}, expected HxW")
-        return cls(video, frame, step, duv, valid, meta)
+        return cls(video, frame, step, duv, valid, meta, err)
 
 
 def _check_unique(video: np.ndarray, frame: np.ndarray, step: np.ndarray, source: str) -> None:

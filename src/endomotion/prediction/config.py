@@ -34,7 +34,7 @@ class PredictorTrainConfig:
     samples_per_epoch: int | None = None       # weighted/uniform: sequences per epoch (default: all)
     # targets
     targets: str = "online"                    # online (frozen estimator on the augmented frames) | table | truth
-    estimator: str = "deep"                    # online estimator: deep | sift | magsac | orb | loftr
+    estimator: str = "guided"                  # online estimator: guided | deep | sift | magsac | orb | loftr
     estimator_weights: str | None = None       # its weights (deep: default the shipped checkpoint)
     # loss
     lam: float = 0.1                           # weight of the motion term
