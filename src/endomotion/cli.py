@@ -105,7 +105,8 @@ def cmd_synth(args) -> int:
     from .utils.progress import RichProgress
 
     cfg = SynthConfig(size=args.size, fps=args.fps, seconds=args.seconds, step=args.step, camera=args.camera,
-                      overlay=not args.no_overlay, texture=list(args.texture or []))
+                      overlay=not args.no_overlay, texture=list(args.texture or []), flap=args.flap,
+                      flap_px=args.flap_px)
     with RichProgress() as progress:
         vids = synthesize(args.out, videos=args.videos, seconds=args.seconds, seed=args.seed, config=cfg,
                           prefix=args.prefix, progress=progress)
@@ -386,6 +387,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--texture", nargs="+", type=Path,
                    help="images, videos or .npy frame stacks to build the tissue from")
     s.add_argument("--no-overlay", action="store_true", help="no burnt-in status text in the black border")
+    s.add_argument("--flap", type=float, default=0.0,
+                   help="area (fraction of the crop region) of one independently moving tissue flap; 0 = none")
+    s.add_argument("--flap-px", type=_positive_float, default=60.0,
+                   help="peak flap displacement over the background, px at 1280 width")
     s.add_argument("--prefix", default="synth", help="video id prefix")
     s.set_defaults(func=cmd_synth)
 

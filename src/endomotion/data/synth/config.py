@@ -67,6 +67,7 @@ class ToolMotion:
     dark_shaft_prob: float = 0.3
 
 
+FLAP_FIELDS = ("flap", "flap_px", "flap_deg", "flap_hz")
 CAMERA_MODES = ("policy", "still")
 """Values of `SynthConfig.camera`: the simulated assistant moves the camera, or the camera never moves."""
 
@@ -93,6 +94,12 @@ class SynthConfig:
     circle_radius: tuple[float, float] = (0.46, 0.92)  # field-of-view radius range, in frame heights
     circle_jitter: float = 0.02  # field-of-view centre jitter, in frame widths
     crf: int = 18  # H.264 quality
+    # one independently moving tissue flap (object motion, not in the ground truth): fraction of the crop
+    # region's area it covers (0 = off; flap fields are left out of to_dict() then, so older sidecars still match)
+    flap: float = 0.0
+    flap_px: float = 60.0  # peak flap displacement over the background in px at 1280 width
+    flap_deg: float = 8.0  # peak flap rotation over the background, degrees
+    flap_hz: tuple[float, float] = (0.15, 0.5)  # frequency range of the flap's slow sinusoidal motions, Hz
     store_camera: bool = True  # also write {video}.camera.npy
     policy: CameraPolicy = field(default_factory=CameraPolicy)  # camera assistant parameters
     tool_motion: ToolMotion = field(default_factory=ToolMotion)  # instrument parameters
@@ -116,6 +123,12 @@ class SynthConfig:
             raise ConfigError(f"synth step must be >= 1, got {self.step}")
         if self.world_scale < 2.0:
             raise ConfigError(f"synth world_scale must be >= 2, got {self.world_scale}")
+        if not 0.0 <= self.flap <= 0.8:
+            raise ConfigError(f"synth flap must be in [0, 0.8] (a fraction of the crop area), got {self.flap}")
+        if self.flap_px < 0 or self.flap_deg < 0:
+            raise ConfigError("synth flap_px and flap_deg must be >= 0")
+        if not 0 < self.flap_hz[0] <= self.flap_hz[1]:
+            raise ConfigError(f"synth flap_hz must be an increasing positive range, got {self.flap_hz}")
         lo, hi = self.policy.zoom_range
         if not 0.5 <= lo <= 1.0 <= hi <= 3.0:
             raise ConfigError(f"synth policy.zoom_range must contain 1 within [0.5, 3], got {self.policy.zoom_range}")
@@ -125,8 +138,15 @@ class SynthConfig:
         return max(1, int(round(self.seconds * self.fps)))
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain nested dict (lists instead of tuples), ``from_dict(to_dict())`` round-trips."""
-        return to_dict(self)
+        """Plain nested dict (lists instead of tuples), ``from_dict(to_dict())`` round-trips.
+
+        Without a flap (``flap == 0``) the ``flap*`` fields are left out, so a flap-free video's sidecar is the
+        one written before the flap existed (and :func:`~.files.is_complete` still accepts it)."""
+        d = to_dict(self)
+        if not self.flap:
+            for k in FLAP_FIELDS:
+                d.pop(k, None)
+        return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any] | None) -> SynthConfig:
@@ -139,3 +159,10 @@ def _streams(seed: int | np.random.SeedSequence) -> list[np.random.Generator]:
     ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(int(seed))
     # 0 layout, 1 camera policy, 2 tools, 3 world texture, 4 rendering
     return [np.random.default_rng(s) for s in ss.spawn(5)]
+
+
+def _flap_stream(seed: int | np.random.SeedSequence) -> np.random.Generator:
+    """The tissue flap's generator: a sixth child of the seed (spawn key ``(..., 5)``), made directly so that it
+    neither shifts the five streams of :func:`_streams` nor depends on how often ``seed`` was spawned."""
+    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(int(seed))
+    return np.random.default_rng(np.random.SeedSequence(ss.entropy, spawn_key=(*ss.spawn_key, 5)))

@@ -5,7 +5,8 @@ parts, each holding what it drew from the rendering stream at construction (in t
 :class:`_Deformation` (breathing-like tissue motion), :class:`_Optics` (blur, vignetting in a circular field of
 view, black border, flicker, noise), one :class:`_ToolPainter` per instrument (its look, and how to draw it)
 and :class:`_Overlay` (burnt-in timestamp and grey box in the border). The world texture comes from
-:mod:`.texture` (the texture stream).
+:mod:`.texture` (the texture stream). With ``config.flap > 0`` a :class:`_Flap` (a piece of tissue sliding and
+turning over the background) draws from its own stream (``config._flap_stream``), so it changes nothing else.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import numpy as np
 
 from ...fov.crop import Circle
 from .camera import _apply
-from .config import SynthConfig, _streams
+from .config import SynthConfig, _flap_stream, _streams
 from .policy import Trajectory
 from .texture import _make_world
 
@@ -25,6 +26,10 @@ DEFORMATION_GRID = 16  # px between the image points the tissue deformation is e
 DEFORMATION_SHARES = (0.6, 0.3, 0.1)  # amplitude shares of the three waves: breathing, slow drift, heartbeat
 NOISE_BANK = 6  # pre-drawn noise images, one picked at random per frame
 JAW_OPENING_DEG = 22.0  # each jaw blade opens by up to this much
+FLAP_VERTICES = 96  # vertices of the flap's outline
+FLAP_EDGE_PX = 1.5  # softness (gaussian sigma) of the flap's edge, px at 1280 width
+FLAP_SHADOW_PX = 5.0  # width of the flap's soft shadow on the background, px at 1280 width
+FLAP_SHADOW = 0.45  # darkening at the flap's edge by its shadow
 
 
 class _Deformation:
@@ -171,6 +176,102 @@ class _ToolPainter:
             poly(img, Tinv, hl, np.clip(self.jaws * 1.5 + 0.15, 0, 1))
 
 
+class _Flap:
+    """One piece of tissue (a smooth blob of the world texture, taken from elsewhere in the world) lying over
+    the background near the first crop centre and moving by itself: a translation (two sinusoids per axis,
+    peak ``flap_px``) and a rotation about its centre (peak ``flap_deg``), in world coordinates, so it also
+    moves with the camera. It occludes the background and casts a thin soft shadow around its edge.
+
+    ``motion(i)`` is the 2x3 affine mapping flap rest coordinates (world) to world coordinates at frame ``i``.
+    """
+
+    def __init__(self, config: SynthConfig, traj: Trajectory, rng: np.random.Generator):
+        self.fps = config.fps
+        u = config.size[1] / 1280.0
+        box = traj.crop_box
+        area = float(config.flap) * box.w * box.h  # world px = image px at the start (zoom 1)
+        # outline: a star-shaped blob, r(phi) = 1 + low harmonics, stretched and turned
+        phi = np.linspace(0, 2 * math.pi, FLAP_VERTICES, endpoint=False)
+        r = np.ones_like(phi)
+        for k in (2, 3, 4, 5):
+            r += rng.uniform(0.0, 0.22 / k) * np.cos(k * phi + rng.uniform(0, 2 * math.pi))
+        aspect = rng.uniform(1.0, 1.6)
+        ang = rng.uniform(0, math.pi)
+        pts = np.stack([r * np.cos(phi) * math.sqrt(aspect), r * np.sin(phi) / math.sqrt(aspect)], axis=1)
+        pts = pts @ np.array([[math.cos(ang), math.sin(ang)], [-math.sin(ang), math.cos(ang)]])
+        a0 = 0.5 * abs(np.sum(pts[:, 0] * np.roll(pts[:, 1], -1) - np.roll(pts[:, 0], -1) * pts[:, 1]))
+        pts *= math.sqrt(area / a0)
+        c0 = np.array([box.x0 + (box.w - 1) / 2.0, box.y0 + (box.h - 1) / 2.0])
+        self.center = _apply(traj.camera[0], c0) + rng.uniform(-0.08, 0.08, 2) * box.w
+        # where its texture comes from: elsewhere in the world, inside it
+        wh, ww = traj.world_size
+        ext = np.abs(pts).max(axis=0)
+        src_ang = rng.uniform(0, 2 * math.pi)
+        src = self.center + rng.uniform(0.8, 1.2) * 2 * ext.max() * np.array([math.cos(src_ang), math.sin(src_ang)])
+        lo, hi = ext + 2, np.array([ww, wh]) - 1 - ext - 2
+        self.source = np.clip(src, lo, np.maximum(lo, hi)) - self.center  # texture offset from rest position
+        self.gain = rng.uniform(0.92, 1.08)  # the flap is a little lighter or darker than its source
+        # motion: per axis two sinusoids; rotation one
+        f_lo, f_hi = config.flap_hz
+        self.f = rng.uniform(f_lo, f_hi, (2, 2))  # (axis, component) Hz
+        self.ph = rng.uniform(0, 2 * math.pi, (2, 2))
+        self.amp = config.flap_px * u * np.array([0.65, 0.35])  # shares of the two components
+        self.rot_f = rng.uniform(f_lo, f_hi)
+        self.rot_ph = rng.uniform(0, 2 * math.pi)
+        self.rot_amp = math.radians(config.flap_deg)
+        # alpha (soft edge) and shadow in rest coordinates, on a patch around the centre
+        edge, shw = FLAP_EDGE_PX * u, FLAP_SHADOW_PX * u
+        m = int(math.ceil(3 * edge + 3 * shw + 4))
+        self.origin = self.center - ext - m  # world point of patch pixel (0, 0)
+        pw, ph = (np.ceil(2 * ext + 2 * m) + 1).astype(int)
+        poly = ((pts + self.center - self.origin) * 16).round().astype(np.int32)
+        hard = np.zeros((ph, pw), np.uint8)
+        cv2.fillPoly(hard, [poly], 255, cv2.LINE_AA, shift=4)
+        hard = hard.astype(np.float32) / 255.0
+        self.alpha = cv2.GaussianBlur(hard, (0, 0), max(0.3, edge))
+        dil = cv2.dilate(hard, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * int(shw) + 1,) * 2))
+        self.shadow = cv2.GaussianBlur(dil, (0, 0), max(0.5, shw / 2)) * FLAP_SHADOW
+        self.patch = np.array([[0, 0], [pw - 1, 0], [pw - 1, ph - 1], [0, ph - 1]], np.float64) + self.origin
+
+    def motion(self, i: int) -> np.ndarray:
+        """2x3 affine: flap rest coordinates (world) -> world at frame ``i``."""
+        ts = i / self.fps
+        d = (self.amp[None, :] * np.sin(2 * math.pi * self.f * ts + self.ph)).sum(axis=1)
+        th = self.rot_amp * math.sin(2 * math.pi * self.rot_f * ts + self.rot_ph)
+        c, s = math.cos(th), math.sin(th)
+        R = np.array([[c, -s], [s, c]])
+        return np.concatenate([R, (self.center + d - R @ self.center)[:, None]], axis=1)
+
+    def draw(self, img: np.ndarray, world: np.ndarray, T: np.ndarray, mx: np.ndarray, my: np.ndarray, i: int) -> None:
+        """Draw the flap of frame ``i`` into ``img`` (in place); ``mx, my`` are the world points of the pixels."""
+        h, w = img.shape[:2]
+        M = self.motion(i)
+        corners = _apply(np.linalg.inv(T), self.patch @ M[:, :2].T + M[:, 2])
+        if not np.all(np.isfinite(corners)):
+            return
+        x0, y0 = np.floor(corners.min(axis=0)).astype(int) - 8
+        x1, y1 = np.ceil(corners.max(axis=0)).astype(int) + 9
+        x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+        if x0 >= x1 or y0 >= y1:
+            return
+        Ri = M[:, :2].T  # inverse rotation
+        ti = -Ri @ M[:, 2]
+        r00, r01, r10, r11 = (np.float32(v) for v in Ri.ravel())
+        wx, wy = mx[y0:y1, x0:x1], my[y0:y1, x0:x1]
+        qx = r00 * wx + r01 * wy + np.float32(ti[0])  # rest coordinates of the pixels (float32)
+        qy = r10 * wx + r11 * wy + np.float32(ti[1])
+        px, py = qx - np.float32(self.origin[0]), qy - np.float32(self.origin[1])
+        a = cv2.remap(self.alpha, px, py, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        sh = cv2.remap(self.shadow, px, py, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        if not a.any() and not sh.any():
+            return
+        tex = cv2.remap(world, qx + np.float32(self.source[0]), qy + np.float32(self.source[1]), cv2.INTER_LINEAR,
+                        borderMode=cv2.BORDER_REFLECT_101).astype(np.float32) * np.float32(self.gain)
+        bg = img[y0:y1, x0:x1].astype(np.float32) * (np.float32(1.0) - sh * (np.float32(1.0) - a))[..., None]
+        out = bg + a[..., None] * (tex - bg)
+        img[y0:y1, x0:x1] = np.clip(out + 0.5, 0, 255).astype(np.uint8)
+
+
 class _Overlay:
     """The burnt-in status overlay: a timestamp and a grey box, each in a frame corner fully outside the circle
     (left out where no corner is free). Always draws the start time; places the two only with ``overlay``."""
@@ -252,6 +353,7 @@ class _Renderer:
         self.optics = _Optics(config, traj.circle, self.X, self.Y, r_ren)
         self.tools = [_ToolPainter(config, traj.tool_width, r_ren) for _ in range(traj.n_tools)]
         self.overlay = _Overlay(config, traj.circle, r_ren)
+        self.flap = _Flap(config, traj, _flap_stream(seed)) if config.flap > 0 else None
 
     def _sample_map(self, T: np.ndarray) -> None:
         """``mx, my`` = world coordinates ``T @ (x, y, 1)`` of every pixel (float32, in place)."""
@@ -282,6 +384,8 @@ class _Renderer:
             self.mx += full[..., 0]
             self.my += full[..., 1]
         img = cv2.remap(self.world, self.mx, self.my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
+        if self.flap is not None:
+            self.flap.draw(img, self.world, T, self.mx, self.my, i)
         if traj.n_tools:
             Tinv = np.linalg.inv(T)
             # draw the assisting tool first, the active one on top
