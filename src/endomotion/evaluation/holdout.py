@@ -148,7 +148,7 @@ def score_table(table, truth, step: int, categories: dict[str, str] | None = Non
         est[(str(table.video[r]), int(table.frame[r]))] = int(r)
     out: dict[str, dict[str, Any]] = {}
     tv = truth.video.astype(str)
-    for vid in sorted(set(tv[truth.step == step])):
+    for vid in sorted({str(v) for v in tv[truth.step == step]}):
         rows = np.flatnonzero((tv == vid) & (truth.step == step))
         idx = np.array([est.get((vid, int(truth.frame[r])), -1) for r in rows])
         have = idx >= 0
