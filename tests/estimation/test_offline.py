@@ -91,6 +91,19 @@ class TestEstimateDB:
         assert len(table) > 0 and table.metadata["estimator"] == "orb_ransac"
         assert np.isnan(table.duv[~table.valid]).all()
 
+    def test_the_default_estimator_writes_err_px(self, tiny_db, tmp_path):
+        from endomotion.estimation.registry import DEFAULT_ESTIMATOR, make_estimator
+
+        table = estimate_db(tiny_db, make_estimator(DEFAULT_ESTIMATOR), tmp_path / "m.parquet",
+                            EstimateConfig(**CFG))
+        assert table.valid.all() and table.err_px is not None
+        assert np.isfinite(table.err_px).all() and (table.err_px > 0).all()
+        truth = read_motion_table(tiny_db / "truth.parquet")
+        rows = np.array([truth.lookup(v, np.array([f]), 5)[0] for v, f in zip(table.video, table.frame)])
+        err = np.linalg.norm(table.duv - truth.duv[rows], axis=-1).mean(-1)
+        assert err.mean() < 1.0, err.mean()
+        assert read_motion_table(tmp_path / "m.parquet").err_px is not None
+
     def test_resume_skips_finished_videos(self, tiny_db, tmp_path):
         out = tmp_path / "m.parquet"
         ref = expected(tiny_db)

@@ -46,6 +46,26 @@ class TestMotionTable:
         assert t.lookup("b", np.array([4, 3, 9]), 5).tolist() == [4, 3, -1]
         assert t.lookup("zzz", np.array([0]), 5).tolist() == [-1]
 
+    def test_err_px_round_trips_and_is_optional(self, tmp_path):
+        t = table()
+        assert t.err_px is None
+        t.err_px = np.array([0.3, 2.5, np.nan, 0.4, 0.5, 0.6], np.float32)
+        write_motion_table(tmp_path / "m.parquet", t)
+        assert pq.read_schema(tmp_path / "m.parquet").names[-1] == "err_px"
+        r = read_motion_table(tmp_path / "m.parquet")
+        np.testing.assert_array_equal(r.err_px, t.err_px)
+        np.testing.assert_array_equal(r.select(r.video == "a").err_px, t.err_px[:3])
+        both = MotionTable.concat([r.for_video("b"), table().for_video("a")])  # one table without err_px
+        assert np.allclose(both.err_px[:3], [0.4, 0.5, 0.6])
+        assert np.isnan(both.err_px[3:]).all()
+
+    def test_negative_err_px_is_refused(self, tmp_path):
+        t = table()
+        t.err_px = np.full(6, -1.0, np.float32)
+        write_motion_table(tmp_path / "m.parquet", t)
+        with pytest.raises(MotionTableError, match="err_px"):
+            read_motion_table(tmp_path / "m.parquet")
+
     def test_invalid_rows_may_be_nan(self, tmp_path):
         duv = np.full((2, 4, 2), np.nan, dtype=np.float32); duv[0] = 0
         write_motion_table(tmp_path / "m.parquet", MotionTable(["v", "v"], [0, 1], 5, duv, [True, False]))
