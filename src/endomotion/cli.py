@@ -234,8 +234,16 @@ def cmd_train_estimator(args) -> int:
     _quiet_lightning()
     from .estimation.train import EstimatorTrainConfig, train_estimator
 
-    path = train_estimator(args.db, args.segments, _options(args, EstimatorTrainConfig), command=_command_line(),
-                           restart=args.restart)
+    cfg = _options(args, EstimatorTrainConfig)
+    if args.textures:
+        import dataclasses
+
+        cfg = dataclasses.replace(cfg, textures=[str(p) for p in args.textures])
+    if args.db is None and args.segments:
+        raise UsageError("--segments needs the frame store (DB) it indexes")
+    if args.db is None and not cfg.textures:
+        raise UsageError("train-estimator needs a frame store (DB) or --textures (folders, images, .npy, videos)")
+    path = train_estimator(args.db, args.segments, cfg, command=_command_line(), restart=args.restart)
     print(f"estimator: {path}")
     return 0
 
@@ -449,9 +457,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--strategy", default="auto", help="Lightning strategy: auto, ddp, ddp_spawn")
     s.set_defaults(func=cmd_estimate)
 
-    s = sub.add_parser("train-estimator", help="train the deep homography estimator on still-camera clips",
-                       formatter_class=fmt)
-    s.add_argument("db", type=Path)
+    s = sub.add_parser("train-estimator", help="train the deep homography estimator on still-camera clips and "
+                                               "real still images", formatter_class=fmt)
+    s.add_argument("db", type=Path, nargs="?", help="frame store with still-camera videos (optional with --textures)")
+    s.add_argument("--textures", nargs="+", metavar="PATH",
+                   help="real still images as texture sources (pairs of one image twice): folders, images, .npy "
+                        "stacks (N, H, W, 3) uint8, videos; replaces the preset's textures")
     s.add_argument("--segments", help="CSV video,start_frame,end_frame of still-camera segments (end inclusive); "
                                       "default: the DB's synthetic --camera still videos")
     s.add_argument("--preset", help="YAML preset (configs/estimator/): default, finetune, shading, paper, or a file")

@@ -17,7 +17,7 @@ from ..errors import EndomotionError
 from ..io.store import FrameStore
 from .segments import Segment, validate_segments
 
-__all__ = ["StillPairDataset", "PairSampler"]
+__all__ = ["StillPairDataset", "PairSampler", "MixedPairDataset"]
 
 
 class StillPairDataset(torch.utils.data.Dataset):
@@ -71,18 +71,42 @@ class StillPairDataset(torch.utils.data.Dataset):
         return self.db.read_tensor(video, [f1, f2], dtype=torch.uint8)   # (2, 3, H, W) uint8
 
 
+class MixedPairDataset(torch.utils.data.Dataset):
+    """Two pair datasets behind one key: the key's lowest bit picks ``second`` (1) or ``first`` (0), the rest
+    is the key passed on. :class:`PairSampler` with ``share`` sets the bit."""
+
+    def __init__(self, first: torch.utils.data.Dataset, second: torch.utils.data.Dataset):
+        self.first, self.second = first, second
+
+    def __len__(self) -> int:
+        return len(self.first) + len(self.second)
+
+    def __getitem__(self, key: int) -> Tensor:
+        key = int(key)
+        return (self.second if key & 1 else self.first)[key >> 1]
+
+
 class PairSampler(torch.utils.data.Sampler):
     """Yields ``num_samples`` random dataset keys per epoch, a function of ``(seed, epoch, rank)``.
 
     Each rank of a distributed run gets its own keys (pass ``rank``/``world_size``); ``set_epoch`` (called by
     Lightning) changes the draw, ``fixed=True`` keeps the same keys every epoch (validation).
+
+    With ``share`` (for :class:`MixedPairDataset`) every key gets a lowest bit: 1 for ``share`` of the keys of each
+    run of ``batch_size`` (the first of the batch), 0 for the others. A batch's count is rounded so that the
+    counts of batch ``j`` sum to ``floor((j + 1) * share * batch_size)``: whole pairs per batch, ``share`` exactly
+    over the epoch.
     """
 
-    def __init__(self, num_samples: int, *, seed: int = 0, rank: int = 0, world_size: int = 1, fixed: bool = False):
+    def __init__(self, num_samples: int, *, seed: int = 0, rank: int = 0, world_size: int = 1, fixed: bool = False,
+                 share: float | None = None, batch_size: int = 1):
         self.num_samples = int(num_samples)
         self.seed, self.rank, self.world_size = int(seed), int(rank), int(world_size)
         self.fixed = bool(fixed)
         self.epoch = 0
+        if share is not None and not 0.0 <= share <= 1.0:
+            raise ValueError(f"share must be in [0, 1], got {share}")
+        self.share, self.batch_size = share, max(1, int(batch_size))
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = int(epoch)
@@ -93,4 +117,11 @@ class PairSampler(torch.utils.data.Sampler):
     def __iter__(self):
         epoch = 0 if self.fixed else self.epoch
         rng = np.random.default_rng([self.seed, epoch, self.rank, self.world_size])
-        return iter(rng.integers(0, 2**62, size=self.num_samples).tolist())
+        keys = rng.integers(0, 2**62, size=self.num_samples)
+        if self.share is None:
+            return iter(keys.tolist())
+        pos = np.arange(self.num_samples)
+        batch, slot = pos // self.batch_size, pos % self.batch_size
+        per = self.share * self.batch_size
+        count = np.floor((batch + 1) * per + 1e-9) - np.floor(batch * per + 1e-9)
+        return iter(((keys << 1) | (slot < count)).tolist())

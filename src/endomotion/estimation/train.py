@@ -14,7 +14,9 @@ Loss (:func:`estimator_loss`), all in pixels at the network's input size:
   :mod:`endomotion.geometry` (autocast off), gradients flowing into both predictions.
 
 The pairs (homography, flips, photometric augmentation) are synthesised on the device in the training step
-(:func:`~endomotion.estimation.pairs.make_batch`) from uint8 frame pairs read by the workers.
+(:func:`~endomotion.estimation.pairs.make_batch`) from uint8 frame pairs read by the workers: two frames of a
+still-camera segment of a frame store, or one real still image twice (``textures``,
+:mod:`~endomotion.estimation.textures`), ``texture_share`` of each batch when both are there.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from __future__ import annotations
 import os
 import shlex
 import sys
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,17 +33,19 @@ import lightning as L
 import torch
 from torch import Tensor
 
+from .. import WORK_SIZE
 from ..config import from_dict, to_dict
-from ..errors import ConfigError, EndomotionError
+from ..errors import ConfigError, EndomotionError, UsageError
 from ..geometry import Size, invert_duv, mean_pairwise_distance
 from ..io.atomic import atomic_write_text
 from ..io.store import FrameStore
 from ..models.checkpoint import load_state_dict_checked, read_checkpoint
 from ..utils.resume import claim_run_folder
 from .deep import AMP_CHOICES, BACKBONES, CONVENTION, HomographyNet, load_weights_into, save_estimator
-from .pair_dataset import PairSampler, StillPairDataset
+from .pair_dataset import MixedPairDataset, PairSampler, StillPairDataset
 from .pairs import PairPhotometricConfig, PairSynthesisConfig, make_batch
 from .segments import Segment, read_segments_csv, split_segments, still_segments_from_db, validate_segments
+from .textures import TexturePairDataset, TextureSet, load_textures
 
 __all__ = ["EstimatorTrainConfig", "estimator_loss", "EstimatorModule", "EstimatorDataModule", "train_estimator",
            "resolve_precision", "RESUME_IGNORED", "RUN_OUTPUTS"]
@@ -100,6 +105,11 @@ class EstimatorTrainConfig:
     log_every_n_steps: int = 50               # logging interval in steps
     progress_bar: bool = True                 # show Lightning's progress bar
     db_split: str | None = "train"            # without explicit segments: still videos of this DB split (None: all)
+    # real still images as texture sources (each pair: one image twice): folders, images, .npy stacks (N, H, W, 3)
+    # uint8, videos (field of view cropped as prepare does); paths relative to the working directory
+    textures: list[str] = field(default_factory=list)
+    texture_share: float = 0.5                # fraction of each batch from textures when there are segments too
+    texture_frame_step: int = 1               # keep every n-th frame of a video texture
     half_export: bool = False                 # store the exported estimator in float16 (half the size)
     init_weights: str | None = None           # start from this estimator checkpoint (fine-tuning; same backbone)
     inference_amp: str | None = None          # recommended inference autocast stored in the export (meta "inference")
@@ -120,6 +130,10 @@ class EstimatorTrainConfig:
         if self.inference_amp not in (None, *AMP_CHOICES) or int(self.inference_refine) < 0:
             raise ConfigError(f"inference_amp must be one of {', '.join(AMP_CHOICES)} or null and inference_refine "
                               f">= 0, got {self.inference_amp!r}, {self.inference_refine!r}")
+        if not 0.0 < self.texture_share <= 1.0 or int(self.texture_frame_step) < 1:
+            raise ConfigError(f"texture_share must be in (0, 1] and texture_frame_step >= 1, got "
+                              f"{self.texture_share!r}, {self.texture_frame_step!r}")
+        self.textures = [str(p) for p in (self.textures or [])]
         if self.deterministic not in ("true", "false", "warn"):
             raise ConfigError(f"deterministic must be true, false or warn, got {self.deterministic!r}")
 
@@ -251,47 +265,68 @@ class EstimatorModule(L.LightningModule):
 
 
 class EstimatorDataModule(L.LightningDataModule):
-    """Frame-pair loaders over train/validation still segments (keys drawn per rank by :class:`PairSampler`)."""
+    """Frame-pair loaders over train/validation still segments and texture images (keys drawn per rank by
+    :class:`PairSampler`; ``texture_share`` of each batch from the textures when there are both)."""
 
-    def __init__(self, db: str | os.PathLike, train_segments: list[Segment], val_segments: list[Segment],
-                 config: EstimatorTrainConfig):
+    def __init__(self, db: str | os.PathLike | None, train_segments: list[Segment], val_segments: list[Segment],
+                 config: EstimatorTrainConfig, textures: TextureSet | None = None):
         super().__init__()
-        self.db = str(db)
+        self.db = str(db) if db is not None else None
         self.train_segments, self.val_segments = list(train_segments), list(val_segments)
         self.cfg = config
+        self.tex_train = textures.train() if textures is not None else None
+        self.tex_val = textures.val() if textures is not None else None
+
+    def has_val(self) -> bool:
+        return self.cfg.val_steps > 0 and (bool(self.val_segments) or
+                                           (self.tex_val is not None and len(self.tex_val) > 0))
 
     def _rank_world(self) -> tuple[int, int]:
         t = self.trainer
         return (int(t.global_rank), int(t.world_size)) if t is not None else (0, 1)
 
-    def _loader(self, segments, num_samples: int, seed: int, fixed: bool):
+    def _loader(self, segments, textures, num_samples: int, seed: int, fixed: bool):
         rank, world = self._rank_world()
-        ds = StillPairDataset(self.db, segments, max_gap=self.cfg.max_gap, seed=seed)
-        sampler = PairSampler(num_samples, seed=seed, rank=rank, world_size=world, fixed=fixed)
+        still = (StillPairDataset(self.db, segments, max_gap=self.cfg.max_gap, seed=seed)
+                 if self.db is not None and segments else None)
+        tex = TexturePairDataset(textures, seed=seed) if textures is not None and len(textures) else None
+        share = None
+        if still is not None and tex is not None:
+            ds, share = MixedPairDataset(still, tex), float(self.cfg.texture_share)
+        else:
+            ds = still if still is not None else tex
+        if ds is None:
+            raise EndomotionError("no training pairs: no still segments and no texture images")
+        sampler = PairSampler(num_samples, seed=seed, rank=rank, world_size=world, fixed=fixed, share=share,
+                              batch_size=self.cfg.batch_size)
         nw = int(self.cfg.num_workers)
         return torch.utils.data.DataLoader(ds, batch_size=self.cfg.batch_size, sampler=sampler, num_workers=nw,
                                            pin_memory=torch.cuda.is_available(), drop_last=True,
                                            persistent_workers=nw > 0)
 
     def train_dataloader(self):
-        return self._loader(self.train_segments, self.cfg.steps_per_epoch * self.cfg.batch_size, self.cfg.seed,
-                            fixed=False)
+        return self._loader(self.train_segments, self.tex_train, self.cfg.steps_per_epoch * self.cfg.batch_size,
+                            self.cfg.seed, fixed=False)
 
     def val_dataloader(self):
-        if not self.val_segments or self.cfg.val_steps == 0:
+        if not self.has_val():
             return []
-        return self._loader(self.val_segments, self.cfg.val_steps * self.cfg.batch_size, self.cfg.seed + 1,
-                            fixed=True)
+        return self._loader(self.val_segments, self.tex_val, self.cfg.val_steps * self.cfg.batch_size,
+                            self.cfg.seed + 1, fixed=True)
 
 
 # ------------------------------------------------------------------------------------------------ entry point
-def _segments(db: FrameStore, segments, cfg: EstimatorTrainConfig) -> list[Segment]:
+def _segments(db: FrameStore, segments, cfg: EstimatorTrainConfig, *, optional: bool = False) -> list[Segment]:
     if segments is None:
         segs = still_segments_from_db(db, split=cfg.db_split)
         if not segs:
             where = f"split {cfg.db_split!r} of " if cfg.db_split else ""
+            if optional:
+                warnings.warn(f"{db.root}: no still-camera videos in {where}the database; training on the "
+                              "textures only", stacklevel=3)
+                return []
             raise EndomotionError(f"{db.root}: no still-camera videos in {where}the database "
-                                  "(give a segments CSV with video,start_frame,end_frame)")
+                                  "(give a segments CSV with video,start_frame,end_frame, or textures)")
         return segs
     if isinstance(segments, (str, os.PathLike)):
         return read_segments_csv(segments, db)
@@ -310,23 +345,36 @@ def _portable(path: str | os.PathLike) -> str:
         return p.name
 
 
+def _as_given(path: str) -> str:
+    """A texture path as given where it is relative (``../shared/data/endo.mp4``), else :func:`_portable`."""
+    return path if not os.path.isabs(path) else _portable(path)
+
+
+def _texture_summary(textures: TextureSet, share: float) -> dict:
+    sources = [s.summary(_as_given(s.path)) for s in textures.sources]
+    return {"share": share, "images": sum(s["images"] for s in sources), "train": sum(s["train"] for s in sources),
+            "val": sum(s["val"] for s in sources), "size": list(textures.size), "sources": sources}
+
+
 def _summary(segs: list[Segment]) -> dict:
     videos = sorted({v for v, _, _ in segs})
     return {"segments": len(segs), "frames": int(sum(e - s + 1 for _, s, e in segs)), "videos": len(videos),
             "video_ids": videos[:50]}
 
 
-def train_estimator(db_path: str | os.PathLike, segments: list[Segment] | str | os.PathLike | None = None,
+def train_estimator(db_path: str | os.PathLike | None, segments: list[Segment] | str | os.PathLike | None = None,
                     config: EstimatorTrainConfig | dict | None = None, *, command: str | None = None,
                     restart: bool = False) -> Path:
-    """Train a :class:`HomographyNet` on synthetic pairs from still segments and export it.
+    """Train a :class:`HomographyNet` on synthetic pairs from still segments and real stills, and export it.
 
     Args:
-        db_path: frame store (``endomotion prepare`` output).
+        db_path: frame store (``endomotion prepare`` output), or None to train on ``config.textures`` only.
         segments: ``(video, start, end)`` list (``end`` inclusive), a CSV path
             (:func:`~endomotion.estimation.segments.read_segments_csv`), or None for the still videos
             of the database (:func:`~endomotion.estimation.segments.still_segments_from_db`,
-            ``config.db_split``).
+            ``config.db_split``; with textures, a DB without still videos gives none and a warning).
+            ``config.textures`` (:func:`~endomotion.estimation.textures.load_textures`) add pairs of one still
+            image twice, ``config.texture_share`` of each batch when there are segments too, else all of it.
         config: :class:`EstimatorTrainConfig` or a mapping of its options.
         command: the command line recorded in the checkpoint (default ``sys.argv``).
         restart: remove the run folder's earlier run (:data:`RUN_OUTPUTS`, nothing else) and start afresh;
@@ -338,18 +386,31 @@ def train_estimator(db_path: str | os.PathLike, segments: list[Segment] | str | 
         CSV logs in ``<out_dir>/logs``.
 
     Raises:
-        EndomotionError: no or invalid segments, unreadable database.
+        EndomotionError: no pairs at all, invalid segments, unreadable database, a texture path that is missing,
+            empty or unreadable (one line naming it).
         UsageError: the run folder holds a run of other settings (the message names the keys) and not ``restart``.
     """
     from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint
     from lightning.pytorch.loggers import CSVLogger
 
     cfg = config if isinstance(config, EstimatorTrainConfig) else from_dict(EstimatorTrainConfig, dict(config or {}))
+    if db_path is None and not cfg.textures:
+        raise UsageError("no training pairs: give a frame store (DB) with still-camera videos or segments, "
+                         "or --textures")
+    if db_path is None and segments is not None:
+        raise UsageError("segments need the frame store (DB) they index")
     resume = claim_run_folder(cfg.out_dir, to_dict(cfg), to_dict(EstimatorTrainConfig()), restart=restart,
                               outputs=RUN_OUTPUTS, ignored=RESUME_IGNORED)
-    db = FrameStore(db_path)
-    segs = _segments(db, segments, cfg)
+    db = FrameStore(db_path) if db_path is not None else None
+    segs = _segments(db, segments, cfg, optional=bool(cfg.textures)) if db is not None else []
+    textures = None
+    if cfg.textures:
+        textures = load_textures(cfg.textures, db.size if db is not None else WORK_SIZE,
+                                 val_fraction=cfg.val_fraction, frame_step=cfg.texture_frame_step)
+        if not any(len(s.train) for s in textures.sources):
+            raise EndomotionError(f"textures {', '.join(cfg.textures)}: no image left for training")
     train_segs, val_segs = split_segments(segs, cfg.val_fraction)
+    share = 0.0 if textures is None else (float(cfg.texture_share) if segs else 1.0)
     out = Path(cfg.out_dir)
     ckpt_dir = out / "checkpoints"
     out.mkdir(parents=True, exist_ok=True)
@@ -361,8 +422,8 @@ def train_estimator(db_path: str | os.PathLike, segments: list[Segment] | str | 
         L.seed_everything(cfg.seed, workers=True, verbose=False)
         precision = resolve_precision(cfg.precision, cfg.accelerator)
         module = EstimatorModule(cfg)
-        dm = EstimatorDataModule(db.root, train_segs, val_segs, cfg)
-        has_val = bool(val_segs) and cfg.val_steps > 0
+        dm = EstimatorDataModule(db.root if db is not None else None, train_segs, val_segs, cfg, textures)
+        has_val = dm.has_val()
         ckpt_cb = ModelCheckpoint(dirpath=ckpt_dir, filename="best-epoch{epoch:03d}", auto_insert_metric_name=False,
                                   monitor="val/mpd" if has_val else None, mode="min", save_top_k=1)
         # last.ckpt after every epoch (Lightning's save_last only writes it when a top-k checkpoint was saved)
@@ -398,8 +459,9 @@ def train_estimator(db_path: str | os.PathLike, segments: list[Segment] | str | 
                 "input_size": list(cfg.input_size),
                 "rho": cfg.rho,
                 "convention": CONVENTION,
-                "trained_on": {"db": _portable(db.root), **_summary(segs),
-                               "train": _summary(train_segs), "val": _summary(val_segs)},
+                "trained_on": {"db": _portable(db.root) if db is not None else None, **_summary(segs),
+                               "train": _summary(train_segs), "val": _summary(val_segs),
+                               **({"textures": _texture_summary(textures, share)} if textures is not None else {})},
                 "command": command if command is not None else " ".join(shlex.quote(a) for a in sys.argv),
                 "metrics": {"val_mpd": float(score) if score is not None else None,
                             "epochs": int(trainer.current_epoch), "global_step": int(trainer.global_step),
