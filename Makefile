@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-fast lint install clean estimator
+.PHONY: demo test test-fast lint install clean estimator estimator-real
 
 $(BIN)/python:
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found (Python >= 3.11 is required)" >&2; exit 1; }
@@ -48,3 +48,9 @@ estimator: $(STAMP)
 	$(BIN)/endomotion train-estimator $(ESTDIR)/db --preset finetune --set init_weights=runs/estimator_default/estimator.pt --out runs/estimator_default_ft
 	$(BIN)/endomotion train-estimator $(ESTDIR)/db --preset shading --set init_weights=runs/estimator_default_ft/estimator.pt --out runs/estimator_default_sh
 	mkdir -p src/endomotion/weights && cp runs/estimator_default_sh/estimator.pt src/endomotion/weights/estimator_default.pt
+
+# Fine-tune the shipped estimator on every real surgical image in ../shared/data (endo.mp4, its 20 crops and the
+# 53 da Vinci stills; preset estimator/real, docs/estimator.md "Real textures in training"). Does not replace the
+# shipped file. ESTIMATOR_REAL_ARGS: e.g. --set 'precision="32"' on a CPU without native bf16.
+estimator-real: $(STAMP)
+	$(BIN)/endomotion train-estimator --preset real --out runs/estimator_real $(ESTIMATOR_REAL_ARGS)

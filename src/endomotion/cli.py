@@ -465,7 +465,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "stacks (N, H, W, 3) uint8, videos; replaces the preset's textures")
     s.add_argument("--segments", help="CSV video,start_frame,end_frame of still-camera segments (end inclusive); "
                                       "default: the DB's synthetic --camera still videos")
-    s.add_argument("--preset", help="YAML preset (configs/estimator/): default, finetune, shading, paper, or a file")
+    s.add_argument("--preset",
+                   help="YAML preset (configs/estimator/): default, finetune, shading, real, paper, or a file")
     s.add_argument("--set", nargs="+", metavar="KEY=VALUE", help="override options, e.g. epochs=5 backbone=resnet18")
     s.add_argument("--out", type=Path, help="run folder (default: runs/estimator)")
     s.add_argument("--restart", action="store_true", help=RESTART_HELP)
