@@ -24,6 +24,10 @@ def test_defaults_are_valid_and_the_papers():
     ({"dc": 0}, "preview, dn and dc must be >= 1"),
     ({"optimizer": "sgd"}, "optimizer must be adam or adamw"),
     ({"lam_sign": 0.5}, r"lam_sign must be -1 or \+1"),
+    ({"max_target_err_px": 0.0}, "max_target_err_px must be a positive number of px or null"),
+    ({"max_target_err_px": -1.0}, "max_target_err_px must be a positive number"),
+    ({"max_target_err_px": float("nan")}, "max_target_err_px must be a positive number"),
+    ({"max_target_err_px": float("inf")}, "max_target_err_px must be a positive number"),
 ])
 def test_invalid_options_raise_config_error(kw, needle):
     with pytest.raises(ConfigError, match=needle) as e:
@@ -34,3 +38,11 @@ def test_invalid_options_raise_config_error(kw, needle):
 def test_smallest_valid_sequence():
     c = PredictorTrainConfig(recall=4, preview=1, dn=1, dc=1, lam_sign=1.0, optimizer="adamw", sampler="uniform")
     assert c.recall == 4 and c.lam_sign == 1.0
+
+
+def test_max_target_err_px_is_off_by_default_and_settable_from_a_preset_override():
+    from endomotion.config import load_config
+
+    assert PredictorTrainConfig().max_target_err_px is None
+    assert load_config(PredictorTrainConfig, None, ["max_target_err_px=1.5"]).max_target_err_px == 1.5
+    assert load_config(PredictorTrainConfig, None, ["max_target_err_px=null"]).max_target_err_px is None

@@ -38,3 +38,44 @@ def test_frames_past_the_table_and_unknown_videos_are_invalid():
 def test_step_must_be_in_the_table():
     with pytest.raises(MotionTableError, match="no pairs with step 5 .*its steps: \\[2, 3\\]"):
         PairMotions(table(), 5)
+
+
+def test_err_px_known_answer_and_unknown_is_nan():
+    t = table()
+    t.err_px = np.array([0.4, 3.0, np.nan, 9.0, 0.5], np.float32)  # the step-3 row (9 px) is not used
+    pm = PairMotions(t, 2)
+    np.testing.assert_array_equal(pm.err("a", np.array([0, 1, 2, 3, 4])), np.float32([0.4, 3.0, np.nan, np.nan]))
+    np.testing.assert_array_equal(pm.err("b", np.array([0, 1, 2])), np.float32([0.5, np.nan]))
+    assert np.isnan(pm.err("nope", np.array([0, 1, 2]))).all()
+    assert np.isnan(PairMotions(table(), 2).err("a", np.array([0, 1, 2]))).all()  # a table without err_px
+
+
+def test_datamodule_masks_the_sequences_of_large_err_px_pairs(pred_db):
+    """A table with err_px: each sequence's items carry its pairs' err_px; with max_target_err_px the
+    sequences that need a pair above it are not valid for the loss, the others are; None changes nothing."""
+    import torch
+
+    from endomotion.io.motion_table import read_motion_table
+    from endomotion.prediction.config import PredictorTrainConfig
+    from endomotion.prediction.data import SequenceDataModule
+    from endomotion.prediction.module import PredictionModule
+
+    from ..conftest import TINY
+
+    t = read_motion_table(pred_db / "truth.parquet")
+    t.err_px = np.where(t.frame % 10 == 4, 2.5, 0.4).astype(np.float32)  # every 5th pair of step 2 is poor
+    t.err_px[t.frame == 0] = np.nan                                      # unknown: kept
+    valid = {}
+    for thr in (None, 1.0):
+        c = PredictorTrainConfig(**{**TINY, "targets": "table", "max_target_err_px": thr})
+        dm = SequenceDataModule(pred_db, t, c)
+        ds = dm.val_dataloader().dataset
+        batch = torch.utils.data.default_collate([ds[i] for i in range(len(ds))])
+        mod = PredictionModule(c, None, sigma=dm.sigma)
+        eye = torch.eye(3, dtype=torch.float64)[None].expand(len(ds), 3, 3)
+        valid[thr] = mod.targets(eye, batch)[2]
+        frames = batch["frames"][:, :-1]  # (B, 4): the needed pairs' first frames
+        poor = ((frames % 10) == 4).any(dim=1)
+        assert torch.equal(torch.isnan(batch["pair_err"]), frames == 0)
+    assert valid[None].all() and poor.any() and not poor.all()
+    assert torch.equal(valid[1.0], ~poor)

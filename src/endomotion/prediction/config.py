@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from ..data.augment import GeometricConfig, PhotometricConfig
@@ -36,6 +37,10 @@ class PredictorTrainConfig:
     targets: str = "online"                    # online (frozen estimator on the augmented frames) | table | truth
     estimator: str = "guided"                  # online estimator: guided | deep | sift | magsac | orb | loftr
     estimator_weights: str | None = None       # its weights (deep: default the shipped checkpoint)
+    # drop a sequence from the loss (as if a needed pair were invalid) when a needed pair's err_px, the estimator's
+    # expected corner error, is above this many px: the table's err_px (table/truth targets) or the online
+    # estimator's; unknown (NaN, or an estimator without err_px) is kept. None: off
+    max_target_err_px: float | None = None
     # loss
     lam: float = 0.1                           # weight of the motion term
     lam_sign: float = -1.0                     # -1: loss = MPD - lam * E|pred| (paper's code); +1: + lam
@@ -78,5 +83,10 @@ class PredictorTrainConfig:
             raise ConfigError("preview, dn and dc must be >= 1")
         if self.optimizer not in ("adam", "adamw"):
             raise ConfigError(f"optimizer must be adam or adamw, got {self.optimizer!r}")
+        thr = self.max_target_err_px
+        number = isinstance(thr, (int, float)) and not isinstance(thr, bool)
+        if thr is not None and not (number and math.isfinite(thr) and thr > 0):
+            raise ConfigError(f"max_target_err_px must be a positive number of px or null (off), "
+                              f"got {self.max_target_err_px}")
         if self.lam_sign not in (-1.0, 1.0):
             raise ConfigError(f"lam_sign must be -1 or +1, got {self.lam_sign}")

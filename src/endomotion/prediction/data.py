@@ -20,7 +20,8 @@ __all__ = ["PairMotions", "SequenceDataModule"]
 
 
 class PairMotions:
-    """Motions ``(T-1, 4, 2)`` of a sequence's consecutive frame pairs, looked up in a motion table."""
+    """Motions ``(T-1, 4, 2)`` of a sequence's consecutive frame pairs, looked up in a motion table, and their
+    ``err_px`` (:meth:`err`)."""
 
     def __init__(self, table: MotionTable, step: int):
         if not (table.step == step).any():
@@ -28,6 +29,7 @@ class PairMotions:
                                    f"{sorted(set(table.step.tolist()))}); it must match dn")
         self.step = step
         self.by_video: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self.err_by_video: dict[str, np.ndarray] = {}  # NaN (unknown) where the table has no err_px
         for v in table.videos():
             t = table.for_video(v)
             t = t.select(t.step == step)
@@ -37,6 +39,10 @@ class PairMotions:
             duv[t.frame] = t.duv
             valid[t.frame] = t.valid
             self.by_video[v] = (duv, valid)
+            err = np.full(n, np.nan, np.float32)
+            if t.err_px is not None:
+                err[t.frame] = t.err_px
+            self.err_by_video[v] = err
 
     def __call__(self, video: str, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         duv, valid = self.by_video.get(video, (np.zeros((0, 4, 2), np.float32), np.zeros(0, bool)))
@@ -47,6 +53,16 @@ class PairMotions:
         v = np.zeros(len(f), bool)
         v[ok] = valid[f[ok]]
         return out, v
+
+    def err(self, video: str, frames: np.ndarray) -> np.ndarray:
+        """``err_px`` ``(T-1,)`` float32 of the same pairs as :meth:`__call__`; NaN where unknown (a table
+        without err_px, a pair it lacks)."""
+        err = self.err_by_video.get(video, np.zeros(0, np.float32))
+        f = frames[:-1]
+        ok = f < len(err)
+        out = np.full(len(f), np.nan, np.float32)
+        out[ok] = err[f[ok]]
+        return out
 
 
 class _WithMotions(SequenceDataset):
@@ -64,6 +80,7 @@ class _WithMotions(SequenceDataset):
             duv, valid = self.motions(str(self.index.video[i]), item["frames"].numpy())
             item["pair_duv"] = torch.from_numpy(duv)
             item["pair_valid"] = torch.from_numpy(valid)
+            item["pair_err"] = torch.from_numpy(self.motions.err(str(self.index.video[i]), item["frames"].numpy()))
         return item
 
 

@@ -16,7 +16,7 @@ from .loss import prediction_loss
 from .model import MotionPredictor, predict
 from .taylor import taylor
 
-__all__ = ["PredictionModule", "needed_pairs"]
+__all__ = ["PredictionModule", "needed_pairs", "reliable_pairs"]
 
 
 def needed_pairs(recall: int, preview: int, history: bool = False) -> tuple[int, int]:
@@ -24,6 +24,12 @@ def needed_pairs(recall: int, preview: int, history: bool = False) -> tuple[int,
     O(2) (all ``recall - 1`` for a predictor with ``history``) and the ``preview`` target pairs (pair ``k`` is
     frame ``k`` -> ``k+1`` of the sequence)."""
     return 0 if history else max(0, recall - 4), recall + preview - 1
+
+
+def reliable_pairs(err_px: Tensor, max_err_px: float) -> Tensor:
+    """``(B,)`` bool: no pair of the sequence has an ``err_px`` ``(B, k)`` above ``max_err_px`` (NaN, unknown,
+    counts as reliable)."""
+    return ~(err_px.float() > max_err_px).any(dim=1)
 
 
 class PredictionModule(L.LightningModule):
@@ -65,6 +71,9 @@ class PredictionModule(L.LightningModule):
 
         ``online``: the frozen estimator on the geometrically augmented (photometrically clean) 240x320 frames
         ``batch["pairs"]``; ``table``/``truth``: the looked-up motions, conjugated exactly by ``A``.
+        A sequence is valid when all its needed pairs are, and, with ``cfg.max_target_err_px``, none of them
+        has an ``err_px`` above it (the estimator's output, or ``batch["pair_err"]`` from the table; unknown
+        err_px, NaN or absent, is kept).
         """
         cfg = self.cfg
         k0, k1 = needed_pairs(cfg.recall, cfg.preview, cfg.history)
@@ -75,11 +84,15 @@ class PredictionModule(L.LightningModule):
             out = self.estimator.estimate(frames[:, :-1].flatten(0, 1), frames[:, 1:].flatten(0, 1))
             duv = out.duv.clone().view(b, k, 4, 2).to(frames.device)
             valid = out.valid.view(b, k).to(frames.device).all(dim=1)
+            err = None if out.err_px is None else out.err_px.view(b, k)
             duv = torch.nan_to_num(duv)
         else:
             duv = batch["pair_duv"][:, k0:k1].to(A.device)
             valid = batch["pair_valid"][:, k0:k1].all(dim=1).to(A.device)
+            err = batch["pair_err"][:, k0:k1] if "pair_err" in batch else None
             duv = conjugate_duv(torch.nan_to_num(duv), A, WORK_SIZE).float()
+        if cfg.max_target_err_px is not None and err is not None:
+            valid = valid & reliable_pairs(err, cfg.max_target_err_px).to(valid.device)
         split = cfg.recall - 1 - k0
         return duv[:, :split], duv[:, split:], valid
 
