@@ -210,3 +210,62 @@ class TestWork:
         names = sorted({r["estimator"] for r in rows})
         assert len(names) == 3 and any("a.pt" in n for n in names) and any("b.pt" in n for n in names)
         assert "| orb_ransac |" in capsys.readouterr().out
+
+
+class TestErrPx:
+    """err_px in what ``stats`` and ``estimate`` print (the numbers themselves: tests/evaluation/test_stats.py)."""
+
+    @staticmethod
+    def _table(err):
+        import numpy as np
+
+        from endomotion.io.motion_table import MotionTable
+
+        n = 10
+        duv = np.zeros((n, 4, 2), np.float32)
+        duv[:, :, 0] = np.arange(n)[:, None]
+        return MotionTable(["v"] * n, np.arange(n), 5, duv, np.ones(n, bool), {"estimator": "guided"}, err)
+
+    def test_stats_prints_and_plots_err_px(self, tmp_path):
+        import numpy as np
+
+        from endomotion.io.motion_table import write_motion_table
+
+        p = tmp_path / "m.parquet"
+        write_motion_table(p, self._table(np.r_[np.full(8, 0.4), 2.5, 2.5].astype(np.float32)))
+        r = run("stats", p, "--plot", tmp_path / "plots" / "s.png", "--json", tmp_path / "s.json")
+        assert r.returncode == 0, r.stderr
+        assert "err_px median 0.40 px, q90 2.50 px, 20.0 % of 10 pairs above 1 px" in r.stdout
+        assert f"plot: {tmp_path / 'plots' / 's_err_px.png'}" in r.stdout
+        assert sorted(x.name for x in (tmp_path / "plots").iterdir()) == ["s.png", "s_err_px.png"]
+        assert json.loads((tmp_path / "s.json").read_text())["err_px"]["above"] == pytest.approx(0.2)
+
+        q = tmp_path / "plain.parquet"  # no err_px: as before
+        write_motion_table(q, self._table(None))
+        r = run("stats", q, "--plot", tmp_path / "plain" / "s.png", "--json", tmp_path / "p.json")
+        assert r.returncode == 0 and "err_px" not in r.stdout
+        assert [x.name for x in (tmp_path / "plain").iterdir()] == ["s.png"]
+        assert "err_px" not in json.loads((tmp_path / "p.json").read_text())
+
+    @pytest.mark.parametrize("with_err", [True, False])
+    def test_estimate_last_line(self, tmp_path, monkeypatch, capsys, with_err):
+        import numpy as np
+
+        import endomotion.estimation.offline as offline
+        import endomotion.estimation.registry as registry
+
+        table = self._table(np.r_[np.full(8, 0.4), 2.5, 2.5].astype(np.float32) if with_err else None)
+
+        class Named:
+            name = "guided"
+
+        monkeypatch.setattr(registry, "make_estimator", lambda *a, **k: Named())
+        monkeypatch.setattr(offline, "estimate_db", lambda db, est, out, cfg: table)
+        assert main(["estimate", str(tmp_path), "--device", "cpu", "--out", str(tmp_path / "m.parquet")]) == 0
+        line = capsys.readouterr().out.strip().splitlines()[-1]
+        assert line.startswith(f"wrote {tmp_path / 'm.parquet'}: 10 pairs of 1 videos, 10 valid (100.0 %), "
+                               f"estimator guided")
+        if with_err:
+            assert line.endswith("estimator guided, err_px median 0.40, q90 2.50 px")
+        else:
+            assert line.endswith("estimator guided")

@@ -183,9 +183,13 @@ def cmd_estimate(args) -> int:
                          accelerator="gpu" if device.startswith("cuda") else "cpu")
     table = estimate_db(args.db, est, out, cfg)
     if table is not None:
+        from .evaluation.stats import err_px_summary
+
         valid = int(table.valid.sum())
+        err = err_px_summary(table)
         print(f"wrote {out}: {len(table)} pairs of {len(table.videos())} videos, {valid} valid "
-              f"({100 * valid / max(1, len(table)):.1f} %), estimator {est.name}")
+              f"({100 * valid / max(1, len(table)):.1f} %), estimator {est.name}"
+              f"{'' if err is None else ', ' + err.brief()}")
     return 0
 
 
@@ -338,14 +342,14 @@ def cmd_bench_estimators(args) -> int:
 
 
 def cmd_stats(args) -> int:
-    from .evaluation.stats import format_distribution, motion_distribution, plot_distribution
+    from .evaluation.stats import format_distribution, motion_distribution, write_stats_plots
     from .io.motion_table import read_motion_table
 
     stats = motion_distribution(read_motion_table(args.motion), sigma=args.sigma)
     print(format_distribution(stats))
     if args.plot:
-        plot_distribution(stats, args.plot, title=Path(args.motion).name)
-        print(f"plot: {args.plot}")
+        for p in write_stats_plots(stats, args.plot, title=Path(args.motion).name):
+            print(f"plot: {p}")
     if args.json:
         from .io.atomic import atomic_write_json
         atomic_write_json(args.json, stats.to_dict())
@@ -433,7 +437,8 @@ def build_parser() -> argparse.ArgumentParser:
                        formatter_class=fmt)
     s.add_argument("db", type=Path)
     _add_choice(s, "--estimator", choices=ESTIMATORS, default="guided",
-                help="motion estimator (guided: the deep network's motion refined by guided tracking; docs/estimator.md)")
+                help="motion estimator (guided: the deep network's motion refined by guided tracking; "
+                     "docs/estimator.md)")
     s.add_argument("--weights", help="guided/deep: estimator checkpoint or the authors' TorchScript file (default: "
                                      "shipped); "
                                      "loftr: kornia LoFTR weights (required)")
@@ -539,11 +544,13 @@ def build_parser() -> argparse.ArgumentParser:
                                            "(--real: results.json, table.md and real_bench.png)")
     s.set_defaults(func=cmd_bench_estimators)
 
-    s = sub.add_parser("stats", help="motion statistics of a motion table: sigma, class distribution, bar chart",
+    s = sub.add_parser("stats", help="motion statistics of a motion table: sigma, class distribution, bar chart "
+                                     "(and the err_px distribution where the table has one)",
                        formatter_class=fmt)
     s.add_argument("motion", type=Path, help="motion table (Parquet)")
     s.add_argument("--sigma", type=_positive_float, help="static threshold (default: std of the mean corner norm)")
-    s.add_argument("--plot", type=Path, help="bar chart PNG")
+    s.add_argument("--plot", type=Path,
+                   help="bar chart PNG (a table with err_px also gets its histogram beside it, NAME_err_px.png)")
     s.add_argument("--json", type=Path, help="write the distribution as JSON")
     s.set_defaults(func=cmd_stats)
 

@@ -55,7 +55,8 @@ STATE_FILE = "demo_state.json"
 STATE_FORMAT = 1
 STAGES = ("synth", "prepare", "estimate", "train", "evaluate")
 # everything the demo writes into OUT (all that --overwrite removes)
-OUTPUTS = ("videos", "db", "run", "evaluation", "motion_stats.png", "summary.json", STATE_FILE)
+OUTPUTS = ("videos", "db", "run", "evaluation", "motion_stats.png", "motion_stats_err_px.png", "summary.json",
+           STATE_FILE)
 STEP = 5  # frame step of the motion table
 
 
@@ -498,7 +499,8 @@ def _evaluate(out: Path, run: Path, motion: Path, plan: _Plan, state: _State) ->
                                                 checkpoint_names=list(opts["checkpoint_names"])),
                           also_vs_estimator=opts["also_vs_estimator"],
                           training_logs=sorted((run / "logs").glob("version_*/metrics.csv")),
-                          extra_figures=[out / "motion_stats.png"], report_title="endomotion demo")
+                          extra_figures=[out / "motion_stats.png", out / "motion_stats_err_px.png"],
+                          report_title="endomotion demo")
     print(format_run(done))
     state.finish("evaluate")
     return done.evaluation.results, ev_dir, done.report
@@ -508,16 +510,19 @@ def _stats(out: Path, motion: Path) -> dict:
     import numpy as np
     import torch
 
-    from .evaluation.stats import format_distribution, motion_distribution, plot_distribution
+    from .evaluation.stats import err_px_plot_path, format_distribution, motion_distribution, write_stats_plots
     from .geometry import mean_pairwise_distance
     from .io.motion_table import read_motion_table
 
     _say("[4/7] motion statistics")
     table = read_motion_table(motion)
     stats = motion_distribution(table)
-    plot_distribution(stats, out / "motion_stats.png", title="camera motion (estimated)")
+    _remove(err_px_plot_path(out / "motion_stats.png"))  # an earlier table's, if this one has no err_px
+    write_stats_plots(stats, out / "motion_stats.png", title="camera motion (estimated)")
     print(format_distribution(stats))
     res = {"sigma": stats.sigma, "static_fraction": stats.fractions.get("static", 0.0)}
+    if stats.err_px is not None:
+        res["err_px"] = stats.err_px.to_dict()
     truth_path = motion.parent / "truth.parquet"
     if truth_path.is_file():
         truth = read_motion_table(truth_path)

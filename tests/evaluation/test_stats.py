@@ -228,3 +228,81 @@ def test_stats_to_dict_is_the_json_of_stats():
 
     s = MotionStats(sigma=1.5, n=2, n_invalid=1, counts={"static": 2}, fractions={"static": 1.0}, per_video={"v": {}})
     assert s.to_dict() == {"sigma": 1.5, "n": 2, "counts": {"static": 2}, "fractions": {"static": 1.0}}
+
+
+# -- err_px -----------------------------------------------------------------------------------------------
+
+def err_table():
+    """20 valid pairs: 10 at 0.3 px, 6 at 0.6 px, 4 at 2.5 px (the guided estimator's typical values), one
+    valid pair of unknown err_px and two invalid rows (NaN err, and a finite 9 px one that must be ignored)."""
+    err = np.r_[np.full(10, 0.3), np.full(6, 0.6), np.full(4, 2.5), np.nan, np.nan, 9.0].astype(np.float32)
+    n = len(err)
+    duv = np.zeros((n, 4, 2), np.float32)
+    duv[:, :, 0] = np.arange(n)[:, None] % 5  # some motion, so sigma > 0
+    valid = np.r_[np.ones(21, bool), np.zeros(2, bool)]
+    duv[~valid] = np.nan
+    return MotionTable(["a"] * n, np.arange(n), 5, duv, valid, err_px=err)
+
+
+def test_err_px_summary_known_answer():
+    from endomotion.evaluation.stats import ERR_PX_BINS, err_px_summary
+
+    es = err_px_summary(err_table())
+    known = np.r_[np.full(10, 0.3), np.full(6, 0.6), np.full(4, 2.5)].astype(np.float32).astype(np.float64)
+    assert es.n == 20 and es.n_unknown == 1
+    assert es.median == pytest.approx(np.median(known)) and es.median == pytest.approx(0.45, abs=1e-6)
+    assert es.q90 == pytest.approx(np.quantile(known, 0.9)) and es.q90 == pytest.approx(2.5, abs=1e-6)
+    assert es.above == pytest.approx(4 / 20) and es.threshold == 1.0
+    assert len(es.counts) == len(ERR_PX_BINS) - 1 and sum(es.counts) == 20
+    assert es.counts[int(np.searchsorted(ERR_PX_BINS, 2.5, side="right")) - 1] == 4
+    assert es.to_dict() == {"n": 20, "n_unknown": 1, "median": pytest.approx(0.45, abs=1e-6),
+                            "q90": pytest.approx(2.5, abs=1e-6), "above": pytest.approx(0.2), "threshold": 1.0}
+    assert es.brief() == "err_px median 0.45, q90 2.50 px"
+
+
+def test_err_px_summary_without_err_and_all_unknown():
+    from endomotion.evaluation.stats import err_px_summary, format_err_px
+
+    t = err_table()
+    t.err_px = None
+    assert err_px_summary(t) is None
+    stats = motion_distribution(t)
+    assert stats.err_px is None and "err_px" not in stats.to_dict() and "err_px" not in format_distribution(stats)
+    t.err_px = np.full(len(t), np.nan, np.float32)
+    es = err_px_summary(t)
+    assert es.n == 0 and es.n_unknown == 21 and math.isnan(es.median) and es.above == 0.0
+    assert es.to_dict()["median"] is None and es.brief() == "err_px unknown"
+    assert "no known values" in format_err_px(es)
+
+
+def test_distribution_carries_err_px():
+    stats = motion_distribution(err_table())
+    assert stats.err_px is not None and stats.err_px.n == 20
+    d = stats.to_dict()
+    assert d["err_px"]["above"] == pytest.approx(0.2)
+    import json
+    json.dumps(d, allow_nan=False)  # strict JSON (stats --json)
+    text = format_distribution(stats)
+    assert text.rstrip().splitlines()[-1] == "err_px median 0.45 px, q90 2.50 px, 20.0 % of 20 pairs above 1 px (1 unknown)"
+
+
+def test_stats_plots_write_the_err_px_histogram_beside_the_chart(tmp_path):
+    from endomotion.evaluation.stats import err_px_plot_path, plot_err_px, write_stats_plots
+
+    out = tmp_path / "sub" / "motion_stats.png"
+    paths = write_stats_plots(motion_distribution(err_table()), out, title="m.parquet")
+    assert paths == [out, tmp_path / "sub" / "motion_stats_err_px.png"] == [out, err_px_plot_path(out)]
+    for p in paths:
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(p.name for p in out.parent.iterdir()) == ["motion_stats.png", "motion_stats_err_px.png"]
+
+    t = err_table()
+    t.err_px = None
+    other = tmp_path / "plain" / "dist.png"
+    assert write_stats_plots(motion_distribution(t), other) == [other]  # no err_px: the chart only, as before
+    assert [p.name for p in other.parent.iterdir()] == ["dist.png"]
+
+    t.err_px = np.full(len(t), np.nan, np.float32)  # all unknown: still a (labelled, empty) histogram
+    from endomotion.evaluation.stats import err_px_summary
+    plot_err_px(err_px_summary(t), tmp_path / "empty.png")
+    assert (tmp_path / "empty.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -10,12 +10,17 @@ classes" of ``docs/conventions.md``:
 
 ``static``, ``up``, ``down``, ``left``, ``right``, ``zoom_in``, ``zoom_out``, ``rotate_left``, ``rotate_right``,
 ``mixed``.
+
+For tables with an ``err_px`` column (the estimator's expected corner error per pair), :func:`err_px_summary`
+gives its median, 90 % quantile and share above 1 px, and :func:`plot_err_px` its histogram;
+:func:`motion_distribution` attaches the summary as :attr:`MotionStats.err_px`.
 """
 
 from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -28,14 +33,21 @@ from ..io.motion_table import MotionTable
 
 __all__ = [
     "MOTION_CLASSES",
+    "ERR_PX_BINS",
+    "ErrPxStats",
     "MotionComponents",
     "MotionStats",
     "classify_motion",
+    "err_px_summary",
     "format_distribution",
+    "format_err_px",
     "motion_components",
     "motion_distribution",
     "plot_distribution",
+    "plot_err_px",
+    "err_px_plot_path",
     "sigma_of",
+    "write_stats_plots",
 ]
 
 MOTION_CLASSES: tuple[str, ...] = (
@@ -212,6 +224,72 @@ def classify_motion(duv: np.ndarray | Tensor, sigma: float, *, size: tuple[int, 
     return np.array([MOTION_CLASSES[i] for i in out], dtype=object)
 
 
+ERR_PX_BINS: np.ndarray = np.logspace(-2, 2, 41)
+"""Histogram bin edges of ``err_px`` (px): 10 per decade from 0.01 to 100 px; values outside go to the end bins."""
+
+
+@dataclass
+class ErrPxStats:
+    """The distribution of a table's ``err_px`` over its valid pairs with a known (finite) value.
+
+    Attributes:
+        n: valid pairs with a known err_px. n_unknown: valid pairs whose err_px is NaN.
+        median, q90: median and 90 % quantile in px (NaN when ``n == 0``).
+        above: share of the ``n`` pairs with err_px above ``threshold`` (0.0 when ``n == 0``).
+        threshold: px (1.0).
+        counts: per bin of :data:`ERR_PX_BINS` (values clipped into the end bins).
+    """
+
+    n: int
+    n_unknown: int
+    median: float
+    q90: float
+    above: float
+    threshold: float = 1.0
+    counts: list[int] = field(default_factory=list)
+
+    def brief(self) -> str:
+        """``err_px median 0.42, q90 2.50 px`` (the end of ``endomotion estimate``'s last line)."""
+        if self.n == 0:
+            return "err_px unknown"
+        return f"err_px median {self.median:.2f}, q90 {self.q90:.2f} px"
+
+    def to_dict(self) -> dict:
+        """Strict-JSON numbers (``None`` for NaN): n, n_unknown, median, q90, above and threshold."""
+        def num(x: float) -> float | None:
+            return float(x) if np.isfinite(x) else None
+        return {"n": self.n, "n_unknown": self.n_unknown, "median": num(self.median), "q90": num(self.q90),
+                "above": self.above, "threshold": self.threshold}
+
+
+def err_px_summary(table: MotionTable, *, threshold: float = 1.0) -> ErrPxStats | None:
+    """Median, 90 % quantile, share above ``threshold`` px and histogram (:data:`ERR_PX_BINS`) of the ``err_px``
+    of the valid rows of ``table``; NaN (unknown) values are counted apart. ``None`` when the table has no
+    err_px column (the estimator gives none)."""
+    if table.err_px is None:
+        return None
+    valid = np.asarray(table.valid, bool)
+    err = np.asarray(table.err_px, np.float64)[valid]
+    known = err[np.isfinite(err)]
+    n = int(known.size)
+    clipped = np.clip(known, ERR_PX_BINS[0], ERR_PX_BINS[-1])
+    counts = np.histogram(clipped, bins=ERR_PX_BINS)[0]
+    return ErrPxStats(n=n, n_unknown=int(err.size - n),
+                      median=float(np.median(known)) if n else float("nan"),
+                      q90=float(np.quantile(known, 0.9)) if n else float("nan"),
+                      above=float((known > threshold).mean()) if n else 0.0, threshold=float(threshold),
+                      counts=[int(c) for c in counts])
+
+
+def format_err_px(es: ErrPxStats) -> str:
+    """One line: ``err_px median 0.42 px, q90 2.50 px, 12.3 % of 900 pairs above 1 px (5 unknown)``."""
+    if es.n == 0:
+        return f"err_px: no known values ({es.n_unknown} valid pairs unknown)"
+    unknown = f" ({es.n_unknown} unknown)" if es.n_unknown else ""
+    return (f"err_px median {es.median:.2f} px, q90 {es.q90:.2f} px, {100.0 * es.above:.1f} % of {es.n} pairs "
+            f"above {es.threshold:g} px{unknown}")
+
+
 @dataclass
 class MotionStats:
     """Class distribution of the valid motions of a table.
@@ -223,6 +301,7 @@ class MotionStats:
         counts: class -> count, every class of :data:`MOTION_CLASSES` present (0 if none).
         fractions: class -> count / n (all 0.0 when ``n == 0``).
         per_video: video -> class -> count.
+        err_px: the table's err_px distribution (:func:`err_px_summary`), or None (no err_px column).
     """
 
     sigma: float
@@ -231,10 +310,15 @@ class MotionStats:
     counts: dict[str, int]
     fractions: dict[str, float]
     per_video: dict[str, dict[str, int]] = field(default_factory=dict)
+    err_px: ErrPxStats | None = None
 
     def to_dict(self) -> dict:
-        """``sigma``, ``n``, ``counts`` and ``fractions``: the JSON of ``endomotion stats --json``."""
-        return {"sigma": self.sigma, "n": self.n, "counts": self.counts, "fractions": self.fractions}
+        """``sigma``, ``n``, ``counts`` and ``fractions`` (and ``err_px`` for a table with it): the JSON of
+        ``endomotion stats --json``."""
+        d = {"sigma": self.sigma, "n": self.n, "counts": self.counts, "fractions": self.fractions}
+        if self.err_px is not None:
+            d["err_px"] = self.err_px.to_dict()
+        return d
 
 
 def motion_distribution(table: MotionTable, *, sigma: float | None = None, dominance: float = 0.6,
@@ -267,7 +351,7 @@ def motion_distribution(table: MotionTable, *, sigma: float | None = None, domin
         lv = labels[videos == v]
         per_video[v] = {c: int((lv == i).sum()) for i, c in enumerate(MOTION_CLASSES)}
     return MotionStats(sigma=float(sigma), n=n, n_invalid=int(len(table) - n), counts=counts, fractions=fractions,
-                       per_video=per_video)
+                       per_video=per_video, err_px=err_px_summary(table))
 
 
 def format_distribution(stats: MotionStats) -> str:
@@ -276,6 +360,8 @@ def format_distribution(stats: MotionStats) -> str:
              "| class | count | percent |", "|---|---:|---:|"]
     for c in MOTION_CLASSES:
         lines.append(f"| {c} | {stats.counts.get(c, 0)} | {100.0 * stats.fractions.get(c, 0.0):.2f} % |")
+    if stats.err_px is not None:
+        lines += ["", format_err_px(stats.err_px)]
     return "\n".join(lines) + "\n"
 
 
@@ -299,3 +385,52 @@ def plot_distribution(stats: MotionStats, path: str | os.PathLike, *, title: str
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
+
+
+def plot_err_px(es: ErrPxStats, path: str | os.PathLike, *, title: str | None = None) -> None:
+    """Histogram of err_px (log-x, :data:`ERR_PX_BINS`) with the median, q90 and the 1 px line, written
+    atomically as a PNG at ``path``."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8, 4), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    counts = np.asarray(es.counts if es.counts else np.zeros(len(ERR_PX_BINS) - 1), float)
+    pct = 100.0 * counts / max(es.n, 1)
+    ax.stairs(pct, ERR_PX_BINS, fill=True, color="tab:blue", alpha=0.8)
+    ax.set_xscale("log")
+    ax.axvline(es.threshold, color="0.3", ls=":", lw=1, label=f"{es.threshold:g} px: {100.0 * es.above:.1f} % above")
+    if es.n:
+        ax.axvline(es.median, color="tab:green", lw=1.5, label=f"median {es.median:.2f} px")
+        ax.axvline(es.q90, color="tab:red", lw=1.5, label=f"q90 {es.q90:.2f} px")
+    else:
+        ax.text(0.5, 0.5, "no known err_px", transform=ax.transAxes, ha="center", va="center", color="0.4")
+    ax.set_xlim(ERR_PX_BINS[0], ERR_PX_BINS[-1])
+    ax.set_xlabel("err_px: expected mean corner error [px]")
+    ax.set_ylabel("valid pairs [%]")
+    ax.legend(loc="upper right", fontsize=8)
+    unknown = f", {es.n_unknown} unknown" if es.n_unknown else ""
+    ax.set_title(title or f"estimator's expected error per pair (n = {es.n}{unknown})")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+
+
+def err_px_plot_path(path: str | os.PathLike) -> Path:
+    """Where :func:`write_stats_plots` puts the err_px histogram beside the class chart ``path``:
+    ``motion_stats.png`` -> ``motion_stats_err_px.png``."""
+    p = Path(path)
+    return p.with_name(f"{p.stem}_err_px{p.suffix or '.png'}")
+
+
+def write_stats_plots(stats: MotionStats, path: str | os.PathLike, *, title: str | None = None) -> list[Path]:
+    """The class chart at ``path`` (:func:`plot_distribution`) and, for a table with err_px, its histogram
+    beside it (:func:`err_px_plot_path`, :func:`plot_err_px`). Returns the paths written."""
+    plot_distribution(stats, path, title=title)
+    out = [Path(path)]
+    err_path = err_px_plot_path(path)
+    if stats.err_px is not None:
+        plot_err_px(stats.err_px, err_path, title=f"{title}: err_px" if title else None)
+        out.append(err_path)
+    return out
