@@ -10,8 +10,14 @@ import numpy as np
 import pytest
 
 from endomotion.errors import UsageError
-from endomotion.evaluation.holdout import (SHARED_TEXTURES, HoldoutConfig, check_criteria, holdout_videos,
-                                           run_holdout, score_table)
+from endomotion.evaluation.holdout import (
+    SHARED_TEXTURES,
+    HoldoutConfig,
+    check_criteria,
+    holdout_videos,
+    run_holdout,
+    score_table,
+)
 from endomotion.io.motion_table import MotionTable
 
 

@@ -11,7 +11,8 @@ from pathlib import Path
 from ..errors import EndomotionError, UsageError
 from .base import Estimator
 
-__all__ = ["ESTIMATORS", "DEFAULT_ESTIMATOR", "DEEP_ESTIMATORS", "EstimatorSet", "build_estimators", "make_estimator", "default_estimator_path"]
+__all__ = ["ESTIMATORS", "DEFAULT_ESTIMATOR", "DEEP_ESTIMATORS", "EstimatorSet", "build_estimators", "make_estimator",
+           "default_estimator_path"]
 
 ESTIMATORS = ("guided", "deep", "sift", "magsac", "orb", "loftr")
 DEFAULT_ESTIMATOR = "guided"
@@ -31,8 +32,8 @@ def make_estimator(name: str, *, weights: str | Path | None = None, device: str 
 
     Args:
         name: one of :data:`ESTIMATORS`.
-        weights: ``guided`` (its prior) and ``deep``: an endomotion estimator checkpoint, a Lightning checkpoint of ``train-estimator``,
-            or the authors' TorchScript file (``h_est_48_resnet_34_*.pt``); default the shipped checkpoint.
+        weights: ``guided`` (its network) and ``deep``: an endomotion estimator checkpoint, a Lightning checkpoint of
+            ``train-estimator``, or the authors' TorchScript file (``h_est_48_resnet_34_*.pt``); default the shipped checkpoint.
             ``loftr``: kornia LoFTR weights (required, never downloaded).
         device: ``cpu``, ``cuda``, ``cuda:1``...
         kw: options of the estimator, e.g. ``amp``/``refine`` for ``deep``

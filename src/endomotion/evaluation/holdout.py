@@ -203,7 +203,8 @@ def check_criteria(results: dict[str, Any], name: str) -> list[dict[str, Any]]:
         sel = {v: s for v, s in vids.items() if s["category"] in cats}
         bad = [f"{v} {fmt(s['mean'])}" for v, s in sel.items() if s["mean"] is None or s["mean"] > limit]
         add(f"mean <= {limit:g} px on every {'/'.join(cats)} video", bool(sel) and not bad,
-            f"{len(sel)} videos; worst {fmt(max((s['mean'] for s in sel.values() if s['mean'] is not None), default=None))}"
+            f"{len(sel)} videos; worst "
+            f"{fmt(max((s['mean'] for s in sel.values() if s['mean'] is not None), default=None))}"
             + (f"; over: {', '.join(bad)}" if bad else ""))
     feats = [f for f in FEATURE_ESTIMATORS if f in ests and f != name]
     flap = {v: s for v, s in vids.items() if s["category"] == "flap"}
@@ -240,7 +241,8 @@ def format_holdout(results: dict[str, Any]) -> str:
     vids = list(next(iter(ests.values()))["videos"]) if ests else []
     parts = [f"{results.get('machine', '')}", "",
              f"{len(vids)} videos of {results['config']['seconds']:g} s at "
-             f"{results['config']['size'][1]}x{results['config']['size'][0]}, pairs (t, t+{results['config']['step']}); "
+             f"{results['config']['size'][1]}x{results['config']['size'][0]}, "
+             f"pairs (t, t+{results['config']['step']}); "
              "corner error (MPD) against the exact truth, px at 240x320", "", "Per video (mean / p90 / invalid):", ""]
     rows = []
     for v in vids:
