@@ -130,23 +130,28 @@ def _flap_pair(seed: int, cam: tuple[float, float], flap: tuple[float, float], f
     return a, b, duv_cam
 
 
-def test_a_large_moving_flap_is_ignored_where_the_network_points_at_the_background():
+@pytest.mark.parametrize("net_offset", [2.0, -14.0])
+def test_a_large_moving_flap_is_ignored(net_offset):
+    """A textured disc over 45 % of the view moves against the camera; the camera's motion is found, also when the
+    network runs and points near it (+2 px) or is pulled towards the flap (-14 px on each coordinate)."""
     a, b, cam = _flap_pair(0, (6.0, 2.0), (-12.0, 9.0))
-    prior = TruthPlusPrior(cam, 2.0)  # the network errs 2 px, but towards the camera motion
+    prior = TruthPlusPrior(cam, net_offset)
     e = GuidedEstimator(prior)
     out = e.estimate(a, b)
-    assert prior.calls == 1, "two motions in view: the network must decide"
     assert float(mean_pairwise_distance(out.duv, cam).max()) < 0.5, out.duv
-    assert e.last_network == [True]
+    assert prior.calls == 0, "the background's inliers span the view: the tracks decide without the network"
+    assert GuidedEstimator(prior, network="always").estimate(a, b).duv.sub(cam).norm(dim=-1).mean() < 0.5
 
 
-def test_choose_prefers_the_network_supported_model():
-    e = GuidedEstimator(FixedPrior(), prior_gate=12.0)
-    near = {"duv": np.full((4, 2), 1.0), "inliers": 60}
-    far = {"duv": np.full((4, 2), 11.0), "inliers": 100}
-    assert e.choose([far, near], np.zeros((4, 2))) is near  # much closer with enough support
-    assert e.choose([far, {"duv": np.full((4, 2), 1.0), "inliers": 30}], np.zeros((4, 2))) is not near
-    assert e.choose([{"duv": np.full((4, 2), 20.0), "inliers": 500}], np.zeros((4, 2))) is None  # beyond the gate
+def test_choose_prefers_the_widest_inliers():
+    e = GuidedEstimator(FixedPrior(), area_tie=0.02)
+    wide = {"duv": np.full((4, 2), 1.0), "inliers": 60, "area": 0.8}
+    flap = {"duv": np.full((4, 2), 11.0), "inliers": 200, "area": 0.35}
+    assert e.choose([flap, wide]) is wide  # the background surrounds a flap, however many corners it has
+    tied = {"duv": np.full((4, 2), 5.0), "inliers": 90, "area": 0.79}
+    assert e.choose([tied, wide], np.zeros((4, 2))) is wide  # a tie: the one nearer the network
+    assert e.choose([tied, wide]) is tied  # a tie without the network: more inliers
+    assert e.choose([{"duv": np.zeros((4, 2)), "inliers": 5, "area": 0.9}]) is None  # too few inliers
 
 
 def test_corner_error_falls_with_points_and_spread():

@@ -11,14 +11,15 @@
 2. **Robust fit**: a homography by ``cv2.USAC_ACCURATE`` on the tracks, refitted by least squares on its
    inliers (the robust estimator's own model is ~25 % less accurate). Where the inliers leave many tracks
    unexplained (an independently moving tissue flap, a large instrument), a second model is fitted on the rest.
-3. **The network where it is needed**: the first prior is the translation of a phase correlation (~1 ms). A pair
-   whose main model explains nearly all tracks, with no second model, is answered from the tracks alone
-   (``network="auto"``). Every other pair -- too few tracks or inliers, two models, a poor fit -- is tracked
-   again with the deep estimator's motion (:class:`~endomotion.estimation.deep.DeepEstimator`, batched; trained
-   to ignore tools and tissue motion, it never fails but errs ~2 px) as the prior, and of the candidates the one
-   the network supports is taken (:meth:`GuidedEstimator.choose`); no candidate near it, and the network's
-   motion itself is returned. ``network="always"`` runs the network on every pair (the same answers where
-   the tracks are unambiguous, at the network's cost on every pair).
+3. **The network and more priors where the tracks are ambiguous**: the first prior is the translation of a
+   phase correlation (~1 ms). A pair whose corners mostly track and whose main model explains nearly all tracks,
+   with no second model, is answered from the tracks alone (``network="auto"``). Every other pair -- too few
+   tracks or inliers, two models, a poor fit -- is tracked again from the deep estimator's motion
+   (:class:`~endomotion.estimation.deep.DeepEstimator`, batched) and from no motion (the phase correlation may
+   have followed a large moving object), and of all candidates the one whose inliers span the widest part of
+   the view is taken (:meth:`GuidedEstimator.choose`): the camera moves the whole view, a flap or an instrument
+   a compact part of it. No candidate (a featureless frame): the network's motion itself is returned; it never
+   fails but errs ~2 px. ``network="always"`` runs the network on every pair.
 
 Every pair gets an estimate (``valid`` is ``False`` only if the prior is not finite) and an ``err_px``
 (:attr:`~endomotion.estimation.base.EstimatorOutput.err_px`): the expected mean corner error in px. For a
@@ -101,11 +102,16 @@ class GuidedEstimator:
         min_inliers: a model needs at least this many inliers (and ``min_inlier_share`` of the tracks for the
             main one) to be a candidate.
         second_share: a second model is tried when at least this share of the tracks is left unexplained.
-        accept_share, accept_inliers, accept_err: without the network, a pair is answered from the tracks when
-            its main model has at least this share and number of the tracks as inliers, an ``err_px`` at most
-            ``accept_err`` and no second model.
-        prior_gate: a candidate farther than this from the network's motion (mean corner distance, px) is not
-            taken.
+        accept_share, accept_kept_share, accept_inliers, accept_err: without the network, a pair is answered
+            from the tracks when at least ``accept_kept_share`` of its corners were tracked, its main model has at
+            least ``accept_share`` and ``accept_inliers`` of the tracks as inliers, an ``err_px`` at most
+            ``accept_err``, and there is no second model.
+        area_tie: candidates whose inlier hulls differ by less than this share of the image are tied
+            (:meth:`choose`).
+        identity_min_shift: an ambiguous pair is also tracked from no motion when the phase correlation moved
+            by more than this (px).
+        network_area: an ambiguous pair needs the network unless its best candidate's inliers span at least this
+            share of the view.
         err_floor: model error (px) added in quadrature to the propagated residuals (tissue deformation,
             shading, lens effects: what the residuals of one pair cannot show).
         prior_err_px: ``err_px`` of a pair answered by the network alone.
@@ -124,8 +130,10 @@ class GuidedEstimator:
                  min_distance: int = 8, block_size: int = 7, window: int = 21, levels: int = 3, fb_max: float = 0.2,
                  threshold: float = 1.0, min_tracks: int = 16, min_inliers: int = 12,
                  min_inlier_share: float = 0.3, second_share: float = 0.25, accept_share: float = 0.7,
-                 accept_inliers: int = 40, accept_err: float = 1.0, prior_gate: float = 12.0,
-                 err_floor: float = 0.3, prior_err_px: float = 2.5, threads: int | None = None) -> None:
+                 accept_kept_share: float = 0.6, accept_inliers: int = 40, accept_err: float = 1.0,
+                 area_tie: float = 0.02, identity_min_shift: float = 2.0, network_area: float = 0.3,
+                 err_floor: float = 0.3,
+                 prior_err_px: float = 2.5, threads: int | None = None) -> None:
         if prior is None or not hasattr(prior, "estimate"):
             raise ValueError("GuidedEstimator needs a prior estimator (the deep one)")
         if network not in NETWORK_MODES:
@@ -145,9 +153,12 @@ class GuidedEstimator:
         self.min_inlier_share = float(min_inlier_share)
         self.second_share = float(second_share)
         self.accept_share = float(accept_share)
+        self.accept_kept_share = float(accept_kept_share)
         self.accept_inliers = int(accept_inliers)
         self.accept_err = float(accept_err)
-        self.prior_gate = float(prior_gate)
+        self.area_tie = float(area_tie)
+        self.identity_min_shift = float(identity_min_shift)
+        self.network_area = float(network_area)
         self.err_floor = float(err_floor)
         self.prior_err_px = float(prior_err_px)
         if self.max_corners < 4 or self.window < 3 or self.levels < 0 or self.fb_max <= 0 or self.threshold <= 0:
@@ -231,7 +242,7 @@ class GuidedEstimator:
         size = (int(ga.shape[0]), int(ga.shape[1]))
         p1, kept = self._track(ga, gb, p0, _apply(np.linalg.inv(H_init), p0))
         n = int(kept.sum())
-        out = {"n": n, "cands": []}
+        out = {"n": n, "corners": len(p0), "cands": []}
         if n < self.min_tracks:
             return out
         p0, p1 = p0[kept], p1[kept]
@@ -253,39 +264,42 @@ class GuidedEstimator:
             res = p0[inl] - _apply(H, p1[inl])
             sigma = float(np.sqrt((res**2).sum() / (2 * max(1, int(inl.sum()) - 4))))
             err = math.hypot(corner_error(p0[inl], sigma, size), self.err_floor)
-            out["cands"].append({"source": source, "H": H, "duv": duv, "inliers": int(inl.sum()), "err": err})
+            hull = cv2.convexHull(p0[inl].astype(np.float32))
+            area = float(cv2.contourArea(hull)) / float(size[0] * size[1])
+            out["cands"].append({"source": source, "H": H, "duv": duv, "inliers": int(inl.sum()), "err": err,
+                                 "area": area})
         return out
 
     def _unambiguous(self, found: dict) -> dict | None:
         """The main model when the tracks alone decide (see ``accept_*``), else None."""
         c = found["cands"]
-        if len(c) != 1 or c[0]["source"] != "tracks":
+        if len(c) != 1 or c[0]["source"] != "tracks" or found["n"] < self.accept_kept_share * found["corners"]:
             return None
         c = c[0]
         if c["inliers"] < max(self.accept_inliers, self.accept_share * found["n"]) or c["err"] > self.accept_err:
             return None
         return c
 
-    def choose(self, candidates: list[dict], duv_prior: np.ndarray) -> dict | None:
-        """The candidate to report given the network's motion ``duv_prior`` (4, 2), or None (report it).
+    def choose(self, candidates: list[dict], duv_prior: np.ndarray | None = None) -> dict | None:
+        """The candidate to report, or None (report the network's motion).
 
-        Each candidate has ``duv`` (4, 2) and ``inliers``. Candidates farther than ``prior_gate`` from the
-        network are dropped: it errs a few px, an independently moving flap differs from the camera by more. Of
-        the rest, the one with the most inliers, unless another is markedly closer to the network (by more than
-        half the gate) with at least half as many inliers: the network, trained to ignore object motion, then
-        decides between the background and a large moving object.
+        Each candidate has ``duv`` (4, 2), ``inliers`` and ``area``: the convex hull of its inliers as a share of
+        the image. The camera's motion is the one that moves the widest part of the view: a tissue flap or an
+        instrument, however textured, covers a compact part of it, the background surrounds them. So the
+        candidate with the largest hull wins (ties within ``area_tie``: the one nearer the network's motion
+        ``duv_prior``, then the one with more inliers). On the hold-out flap videos this picks what an oracle
+        would on all but a few pairs, while the most inliers or the nearest to the network pick the flap on
+        many (docs/estimator.md).
         """
-        for c in candidates:
-            c["prior_px"] = float(np.linalg.norm(c["duv"] - duv_prior, axis=1).mean())
-        ok = [c for c in candidates if c["prior_px"] <= self.prior_gate]
+        ok = [c for c in candidates if c["inliers"] >= self.min_inliers]
         if not ok:
             return None
-        best = max(ok, key=lambda c: c["inliers"])
-        for c in ok:
-            if c is not best and c["inliers"] >= 0.5 * best["inliers"] and \
-                    c["prior_px"] < best["prior_px"] - 0.5 * self.prior_gate:
-                best = c
-        return best
+        top = max(c["area"] for c in ok)
+        near = [c for c in ok if c["area"] >= top - self.area_tie]
+        if duv_prior is not None and len(near) > 1:
+            return min(near, key=lambda c: (float(np.linalg.norm(c["duv"] - duv_prior, axis=1).mean()),
+                                            -c["inliers"]))
+        return max(near, key=lambda c: c["inliers"])
 
     def _corners(self, ga: np.ndarray) -> np.ndarray | None:
         mask = content_mask(ga).astype(np.uint8) * 255
@@ -298,11 +312,29 @@ class GuidedEstimator:
         p0 = self._corners(ga)
         if p0 is None or len(p0) < self.min_tracks:
             return p0, None
-        return p0, self._candidates(ga, gb, p0, translation_prior(ga, gb))
+        H = translation_prior(ga, gb)
+        found = self._candidates(ga, gb, p0, H)
+        found["shift"] = H[:2, 2].copy()
+        return p0, found
 
-    def _with_network(self, ga: np.ndarray, gb: np.ndarray, p0: np.ndarray | None, first: dict | None,
+    def _without_network(self, ga: np.ndarray, gb: np.ndarray, p0: np.ndarray | None,
+                         first: dict | None) -> tuple[list[dict], dict | None]:
+        """An ambiguous pair, before the network: the phase-correlation candidates plus those tracked from no
+        motion (where the correlation moved), and the choice among them if its inliers span at least
+        ``network_area`` of the view (else None: the network is needed)."""
+        if p0 is None or len(p0) < self.min_tracks or first is None:
+            return [], None
+        cands = list(first["cands"])
+        if abs(first["shift"]).max() > self.identity_min_shift:
+            # the phase correlation may have followed a large moving object: also track from no motion
+            cands += self._candidates(ga, gb, p0, np.eye(3))["cands"]
+        c = self.choose(cands)
+        return cands, (c if c is not None and c["area"] >= self.network_area else None)
+
+    def _with_network(self, ga: np.ndarray, gb: np.ndarray, p0: np.ndarray | None, cands: list[dict],
                       duv_net: Tensor) -> tuple[Tensor, float, str, int]:
-        """The answer of a pair given the network's motion: the candidate it supports, or its own motion."""
+        """The answer of a pair given the network's motion: the best candidate with those tracked from it, or
+        the network's own motion."""
         if not torch.isfinite(duv_net).all():
             return duv_net.to(torch.float32), math.nan, "prior", 0
         fallback = (duv_net.to(torch.float32), self.prior_err_px, "prior", 0)
@@ -310,12 +342,11 @@ class GuidedEstimator:
             return fallback
         size = (int(ga.shape[0]), int(ga.shape[1]))
         d = duv_net.double()
-        found = self._candidates(ga, gb, p0, duv_to_homography(d[None], size)[0].numpy())
-        cands = found["cands"] + (first["cands"] if first else [])
+        cands = cands + self._candidates(ga, gb, p0, duv_to_homography(d[None], size)[0].numpy())["cands"]
         c = self.choose(cands, d.numpy())
         if c is None:
             return fallback
-        return torch.from_numpy(c["duv"]).to(torch.float32), c["err"], c["source"], c["inliers"]
+        return _answer(c)
 
     def _map(self, fn, *iterables) -> list:
         n = self._threads if self._threads is not None else torch.get_num_threads()
@@ -335,19 +366,30 @@ class GuidedEstimator:
         else:
             firsts = self._map(self._first, list(ga), list(gb))
         answers: list = [None] * B
-        need = []
+        ambiguous = []
         for b, (_, found) in enumerate(firsts):
             c = self._unambiguous(found) if found is not None else None
             if c is None:
-                need.append(b)
+                ambiguous.append(b)
             else:
-                answers[b] = (torch.from_numpy(c["duv"]).to(torch.float32), c["err"], "tracks", c["inliers"])
+                answers[b] = _answer(c)
+        cands: dict[int, list] = {b: [] for b in ambiguous}
+        need = ambiguous
+        if ambiguous and self.network == "auto":
+            second = self._map(lambda b: self._without_network(ga[b], gb[b], *firsts[b]), ambiguous)
+            need = []
+            for b, (cs, c) in zip(ambiguous, second):
+                cands[b] = cs
+                if c is None:
+                    need.append(b)
+                else:
+                    answers[b] = _answer(c)
         if need:
             idx = torch.tensor(need, device=img_t.device)
             net = self.prior.estimate(img_t.index_select(0, idx), img_tn.index_select(0, idx))
             duv_net = net.duv.detach().to("cpu", torch.float32)
-            res = self._map(lambda k: self._with_network(ga[need[k]], gb[need[k]], *firsts[need[k]], duv_net[k]),
-                            range(len(need)))
+            res = self._map(lambda k: self._with_network(ga[need[k]], gb[need[k]], firsts[need[k]][0],
+                                                         cands[need[k]], duv_net[k]), range(len(need)))
             for k, b in enumerate(need):
                 answers[b] = res[k]
         self.last_source = [a[2] for a in answers]
@@ -363,6 +405,11 @@ class GuidedEstimator:
         err = torch.where(valid, err, torch.full_like(err, float("nan")))
         duv = torch.where(valid[:, None, None], duv, torch.full_like(duv, float("nan")))
         return EstimatorOutput(duv=duv.to(img_t.device), valid=valid.to(img_t.device), err_px=err.to(img_t.device))
+
+
+def _answer(c: dict) -> tuple[Tensor, float, str, int]:
+    """``(duv, err_px, source, inliers)`` of a chosen candidate."""
+    return torch.from_numpy(c["duv"]).to(torch.float32), c["err"], c["source"], c["inliers"]
 
 
 def gray_uint8(img: Tensor) -> np.ndarray:
