@@ -154,6 +154,17 @@ def test_a_tiny_run_on_textures_only(tmp_path, monkeypatch):
     assert meta["config"]["textures"] == ["pngs", "stack.npy"]
 
 
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")
+def test_a_run_without_validation_exports_its_last_epoch(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    np.save(tmp_path / "stack.npy", smooth_images(4, (60, 80), seed=2))
+    cfg = EstimatorTrainConfig(backbone="resnet18", input_size=(60, 80), epochs=1, steps_per_epoch=1, batch_size=2,
+                               val_steps=0, num_workers=0, accelerator="cpu", devices=1, precision="32",
+                               progress_bar=False, out_dir="run", textures=["stack.npy"])
+    meta = load_estimator(train_estimator(None, None, cfg, command="pytest")).meta
+    assert meta["metrics"]["checkpoint"] == "last.ckpt" and meta["metrics"]["val_mpd"] is None
+
+
 @pytest.mark.parametrize("args", [["train-estimator", "--textures", "{tmp}/nope"],
                                   ["train-estimator", "--textures", "{tmp}/empty"],
                                   ["train-estimator"]])

@@ -429,7 +429,8 @@ def train_estimator(db_path: str | os.PathLike | None, segments: list[Segment] |
         # last.ckpt after every epoch (Lightning's save_last only writes it when a top-k checkpoint was saved)
         last_cb = ModelCheckpoint(dirpath=ckpt_dir, filename="last", monitor=None, save_top_k=1,
                                   enable_version_counter=False)
-        callbacks: list[Any] = [ckpt_cb, last_cb, LearningRateMonitor(logging_interval="epoch")]
+        # without validation there is no "best": last.ckpt alone (two unmonitored checkpoint callbacks would clash)
+        callbacks: list[Any] = [*([ckpt_cb] if has_val else []), last_cb, LearningRateMonitor(logging_interval="epoch")]
         deterministic = {"true": True, "false": False, "warn": "warn"}[cfg.deterministic]
         devices = cfg.devices
         if isinstance(devices, str) and devices not in ("auto", "-1") and "," in devices:
@@ -448,11 +449,11 @@ def train_estimator(db_path: str | os.PathLike | None, segments: list[Segment] |
 
         path = out / ESTIMATOR_FILE
         if trainer.is_global_zero:
-            best = ckpt_cb.best_model_path or (str(last) if last.is_file() else "")
+            best = (ckpt_cb.best_model_path if has_val else "") or (str(last) if last.is_file() else "")
             if best:
                 sd, _ = read_checkpoint(best, "estimator")
                 load_state_dict_checked(module.model, sd, best)
-            score = ckpt_cb.best_model_score
+            score = ckpt_cb.best_model_score if has_val else None
             meta = {
                 "backbone": cfg.backbone,
                 "init_weights": _portable(cfg.init_weights) if cfg.init_weights else None,
