@@ -28,6 +28,13 @@ class TestBuildEstimators:
         (deep, orb) = s.estimators
         assert "a.pt" not in deep and deep.endswith("(1 pass, fp32)") and orb == "orb_ransac"
 
+    def test_guided_rows_name_their_network(self, weights):
+        s = build_estimators(["guided"], weights=weights[:1], amp=["none"], refine=[0, 1])
+        labels = list(s.estimators)
+        assert len(labels) == 2 and all(x.startswith("guided (deep-") for x in labels)
+        assert labels[0].endswith(", 1 pass, fp32)") and labels[1].endswith(", 2 passes, fp32)")
+        assert s.estimators[labels[1]].prior.refine == 1
+
     def test_loftr_without_weights(self):
         s = build_estimators(["loftr", "sift"])
         assert list(s.estimators) == ["sift_ransac"] and "loftr skipped" in s.notes[0]
