@@ -95,3 +95,31 @@ def test_bad_transform():
         TrocarScope(T_scope_cam=np.diag([2.0, 1, 1, 1]))
     with pytest.raises(ValueError):
         TrocarScope(length_scale=0.0)
+
+
+@pytest.mark.parametrize("angle", [0.0, 30.0])
+def test_closed_loop_through_the_trocar(angle):
+    # the whole chain: exact pixel homography of the current vs a reachable target view (a plane 8 cm in front
+    # of the target camera), the law, the least-squares joint rates, integrated in joint space for 20 ms
+    from endomotion.servo import HomographyServo
+    from tests.servo.test_law import K, duv_of, pose_homography
+
+    scope = TrocarScope(view_angle_deg=angle, length_scale=0.05)
+    law = HomographyServo(K, gain=1.0, depth=0.08)
+    q_goal = np.array([0.05, -0.04, 0.1, 0.10])
+    q = np.array([-0.05, 0.06, -0.1, 0.085])
+    T_goal_inv = np.linalg.inv(scope.pose(q_goal))
+
+    def G_of(q):
+        T = T_goal_inv @ scope.pose(q)                  # the current camera in the target camera's frame
+        return pose_homography(T[:3, :3], T[:3, 3], 0.08)[0]
+
+    def err(q):
+        return float(np.linalg.norm(duv_of(G_of(q)), axis=-1).mean())
+
+    e0 = err(q)
+    assert e0 > 50.0
+    for _ in range(400):
+        q = q + scope.project(law.twist(G_of(q)), q).rates * 0.02
+    assert err(q) < 0.01 * e0
+    assert np.abs(q - q_goal).max() < 1e-3
