@@ -33,7 +33,8 @@ def make_estimator(name: str, *, weights: str | Path | None = None, device: str 
     Args:
         name: one of :data:`ESTIMATORS`.
         weights: ``guided`` (its network) and ``deep``: an endomotion estimator checkpoint, a Lightning checkpoint of
-            ``train-estimator``, or the authors' TorchScript file (``h_est_48_resnet_34_*.pt``); default the shipped checkpoint.
+            ``train-estimator``, or the authors' TorchScript file (``h_est_48_resnet_34_*.pt``); default the shipped
+            checkpoint.
             ``loftr``: kornia LoFTR weights (required, never downloaded).
         device: ``cpu``, ``cuda``, ``cuda:1``...
         kw: options of the estimator, e.g. ``amp``/``refine`` for ``deep``
