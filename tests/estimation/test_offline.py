@@ -88,7 +88,7 @@ class TestEstimateDB:
         from endomotion.estimation.features import make_feature_estimator
         cfg = EstimateConfig(num_workers=2, progress=False, batch_size=4)
         table = estimate_db(tiny_db, make_feature_estimator("orb"), tmp_path / "m.parquet", cfg)
-        assert len(table) > 0 and table.metadata["estimator"] == "orb_ransac"
+        assert len(table) > 0 and table.metadata["estimator"] == "orb_ransac" and "weights" not in table.metadata
         assert np.isnan(table.duv[~table.valid]).all()
 
     def test_the_default_estimator_writes_err_px(self, tiny_db, tmp_path):
@@ -102,7 +102,10 @@ class TestEstimateDB:
         rows = np.array([truth.lookup(v, np.array([f]), 5)[0] for v, f in zip(table.video, table.frame)])
         err = np.linalg.norm(table.duv - truth.duv[rows], axis=-1).mean(-1)
         assert err.mean() < 1.0, err.mean()
-        assert read_motion_table(tmp_path / "m.parquet").err_px is not None
+        back = read_motion_table(tmp_path / "m.parquet")
+        assert back.err_px is not None
+        from endomotion.estimation.registry import shipped_weights_hash
+        assert back.metadata["weights"] == shipped_weights_hash()  # which network: train warns about this one
 
     def test_resume_skips_finished_videos(self, tiny_db, tmp_path):
         out = tmp_path / "m.parquet"

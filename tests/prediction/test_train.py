@@ -104,3 +104,56 @@ class TestBadInput:
             train_predictor(pred_db, pred_db / "truth.parquet", cfg(tmp_path, targets="oracle"))
         with pytest.raises(ConfigError, match="unknown option"):
             train_predictor(pred_db, pred_db / "truth.parquet", cfg(tmp_path, epochz=3))
+
+
+def _real_looking(db, out):
+    """A copy of ``db`` whose manifest entries carry no ``synth`` metadata: real video, as far as train can tell."""
+    import json
+    import shutil
+
+    shutil.copytree(db, out)
+    m = json.loads((out / "manifest.json").read_text())
+    for v in m["videos"]:
+        v["extra"].pop("synth", None)
+    (out / "manifest.json").write_text(json.dumps(m))
+    return out
+
+
+def _shipped_table(db, out):
+    """``db``'s truth relabelled as if `estimate` had made it with the shipped network (its weights digest)."""
+    from endomotion.estimation.registry import shipped_weights_hash
+    from endomotion.io.motion_table import read_motion_table, write_motion_table
+
+    t = read_motion_table(db / "truth.parquet")
+    t.metadata.update(estimator="guided", weights=shipped_weights_hash())
+    write_motion_table(out, t)
+    return out
+
+
+class TestShippedEstimatorWarning:
+    WARNING = ("warning: the motion table's motions come from the shipped estimator network, trained on synthetic "
+               "video and a few real stills only; train one on this dataset's still segments "
+               "(docs/recipe-cholec80.md)\n")
+
+    def test_real_video_warns_once_synthetic_is_silent(self, pred_db, tmp_path, capsys):
+        table = _shipped_table(pred_db, tmp_path / "motion.parquet")
+        real = _real_looking(pred_db, tmp_path / "real")
+        quick = dict(targets="table", limit_train_batches=1, limit_val_batches=1)
+        train_predictor(real, table, cfg(tmp_path / "a", **quick))
+        err = capsys.readouterr().err
+        assert err.count("warning:") == 1 and self.WARNING in err
+        train_predictor(pred_db, table, cfg(tmp_path / "b", **quick))
+        assert "shipped estimator" not in capsys.readouterr().err
+
+    def test_what_counts(self, pred_db, tmp_path):
+        from endomotion.estimation.features import FeatureEstimator
+        from endomotion.estimation.registry import make_estimator
+        from endomotion.prediction.train import shipped_estimator_warning
+
+        real = _real_looking(pred_db, tmp_path / "real")
+        shipped = make_estimator("guided")  # the online estimator with the shipped network
+        assert shipped_estimator_warning(real, {}, shipped).startswith("the online targets come from the shipped")
+        assert shipped_estimator_warning(pred_db, {}, shipped) is None  # synthetic DB
+        assert shipped_estimator_warning(real, {}, FeatureEstimator("orb")) is None  # no network
+        assert shipped_estimator_warning(real, {"estimator": "guided", "weights": "0" * 32}) is None  # own weights
+        assert shipped_estimator_warning(real, {"estimator": "guided"}) is None  # not recorded: unknown

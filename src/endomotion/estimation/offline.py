@@ -359,7 +359,10 @@ def _estimate(db_root, db: FrameStore, videos: list[str], estimator: Estimator, 
     meta = {"producer": f"endomotion estimate {__version__}",
             "estimator": getattr(estimator, "name", type(estimator).__name__),
             "db": str(Path(db_root).name)}
-    _reuse_matching_parts(parts, fingerprint(estimator, db, videos, cfg.step))
+    fp = fingerprint(estimator, db, videos, cfg.step)
+    if fp["weights"] is not None:  # which network made the motions (train warns about the shipped one on real video)
+        meta["weights"] = fp["weights"]
+    _reuse_matching_parts(parts, fp)
     pending = [v for v in videos if not (parts / f"{v}.parquet").is_file() and _complete_parts(parts, v) is None]
     if pending:
         in_worker = network_of(estimator) is None

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import functools
 import itertools
 from dataclasses import dataclass, field
 from importlib import resources
@@ -12,7 +13,7 @@ from ..errors import EndomotionError, UsageError
 from .base import Estimator
 
 __all__ = ["ESTIMATORS", "DEFAULT_ESTIMATOR", "DEEP_ESTIMATORS", "EstimatorSet", "build_estimators", "make_estimator",
-           "default_estimator_path"]
+           "default_estimator_path", "shipped_weights_hash"]
 
 ESTIMATORS = ("guided", "deep", "sift", "magsac", "orb", "loftr")
 DEFAULT_ESTIMATOR = "guided"
@@ -25,6 +26,16 @@ DEFAULT_WEIGHTS = "estimator_default.pt"
 def default_estimator_path() -> Path:
     """The estimator checkpoint shipped with the package (see ``docs/estimator.md``)."""
     return Path(str(resources.files("endomotion") / "weights" / DEFAULT_WEIGHTS))
+
+
+@functools.cache
+def shipped_weights_hash() -> str:
+    """:func:`~endomotion.estimation.offline.weights_hash` of the shipped estimator's network (the ``weights``
+    that ``estimate`` records in a motion table's metadata when it used the shipped checkpoint)."""
+    from .base import network_of
+    from .offline import weights_hash
+
+    return weights_hash(network_of(make_estimator("deep")))
 
 
 def make_estimator(name: str, *, weights: str | Path | None = None, device: str = "cpu", **kw) -> Estimator:

@@ -15,9 +15,10 @@ err_px     float32   optional; the estimator's expected mean corner error in px 
 ========== ========= ==============================================================
 
 File metadata (Parquet key/value) records ``producer``, ``estimator``, ``resolution`` (``"240x320"``) and
-``convention``. Ground truth and estimates share the format. ``endomotion estimate`` writes its table next to
-the frame store as ``DB/motion_<estimator>_step<dn>.parquet`` (:func:`motion_table_path`,
-:func:`find_motion_tables`).
+``convention``; ``endomotion estimate`` with a network (``guided``, ``deep``) adds ``weights``, a digest of the
+network's weights (:func:`~endomotion.estimation.offline.weights_hash`). Ground truth and estimates share the
+format. ``endomotion estimate`` writes its table next to the frame store as
+``DB/motion_<estimator>_step<dn>.parquet`` (:func:`motion_table_path`, :func:`find_motion_tables`).
 """
 
 from __future__ import annotations

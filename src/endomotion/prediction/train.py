@@ -13,13 +13,13 @@ from ..config import from_dict, to_dict
 from ..estimation.train import resolve_precision
 from ..io.atomic import atomic_write_text
 from ..models.checkpoint import load_state_dict_checked, read_checkpoint
-from ..utils.resume import claim_run_folder
+from ..utils.resume import _rank_zero, claim_run_folder
 from .checkpoint import save_predictor
 from .config import PredictorTrainConfig
 from .data import SequenceDataModule
 from .module import PredictionModule
 
-__all__ = ["train_predictor", "RESUME_IGNORED", "RUN_OUTPUTS"]
+__all__ = ["train_predictor", "shipped_estimator_warning", "RESUME_IGNORED", "RUN_OUTPUTS"]
 
 RESUME_IGNORED = ("epochs", "num_workers", "progress_bar", "out_dir")
 """Options that may differ when a run folder is resumed: they do not change what is learned. ``epochs`` says
@@ -38,6 +38,33 @@ def _estimator(cfg: PredictorTrainConfig):
 
     device = "cuda" if (cfg.accelerator in ("auto", "gpu", "cuda") and torch.cuda.is_available()) else "cpu"
     return make_estimator(cfg.estimator, weights=cfg.estimator_weights, device=device)
+
+
+def shipped_estimator_warning(db: str | os.PathLike, table_meta: dict, estimator=None) -> str | None:
+    """The one-line warning ``train`` prints when its motions come from the shipped estimator network on a DB
+    with real video, else None.
+
+    The motions are the shipped network's when the motion table's metadata ``weights`` (what ``estimate``
+    records) is the shipped checkpoint's digest, or when the online ``estimator`` runs the shipped network. Real
+    video: a video of the DB without ``synth`` metadata in its manifest entry (``endomotion synth`` videos have
+    it). A table without ``weights`` (a feature estimator's, the truth, or one written before ``estimate``
+    recorded it) is not known to be the shipped network's and gives no warning.
+    """
+    from ..estimation.base import network_of
+    from ..estimation.offline import weights_hash
+    from ..estimation.registry import shipped_weights_hash
+    from ..io.store import FrameStore
+
+    if all(isinstance(e.extra, dict) and e.extra.get("synth") for e in FrameStore(db).videos()):
+        return None  # synthetic only: the shipped network was trained on such video
+    net = network_of(estimator) if estimator is not None else None
+    online = net is not None and weights_hash(net) == shipped_weights_hash()
+    table = table_meta.get("weights") is not None and table_meta["weights"] == shipped_weights_hash()
+    if not (online or table):
+        return None
+    what = " and ".join(w for w, on in (("the motion table's motions", table), ("the online targets", online)) if on)
+    return (f"{what} come from the shipped estimator network, trained on synthetic video and a few real stills only; "
+            "train one on this dataset's still segments (docs/recipe-cholec80.md)")
 
 
 def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: PredictorTrainConfig | dict | None = None,
@@ -64,6 +91,10 @@ def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: Pr
     L.seed_everything(cfg.seed, workers=True, verbose=False)
     dm = SequenceDataModule(db, motion, cfg)
     est = estimator if estimator is not None else _estimator(cfg)
+    if _rank_zero():  # once per run, not once per DDP process
+        warning = shipped_estimator_warning(db, dm.table.metadata, est if cfg.targets == "online" else None)
+        if warning:
+            print(f"warning: {warning}", file=sys.stderr, flush=True)
     module = PredictionModule(cfg, est, sigma=dm.sigma)
     out = Path(cfg.out_dir)
     ckdir = out / "checkpoints"
