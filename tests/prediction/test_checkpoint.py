@@ -27,6 +27,15 @@ class TestCheckpoint:
         with torch.no_grad():
             assert torch.allclose(m.eval()(x, h), m2(x, h))
 
+    def test_residual_round_trip(self, tmp_path):
+        m = MotionPredictor("resnet18", recall=4, history=True, residual=2, fc_init_std=0.1)
+        save_predictor(tmp_path / "r.pt", m, {"dn": 2, "input_size": [48, 64]})
+        m2, meta = load_predictor(tmp_path / "r.pt")
+        assert meta["residual"] == 2 and m2.residual == 2
+        x, h = torch.rand(1, 4, 3, 48, 64), torch.randn(1, 3, 4, 2)
+        with torch.no_grad():
+            assert torch.allclose(m.eval()(x, h), m2(x, h))
+
     def test_bad_files(self, tmp_path):
         (tmp_path / "t.pt").write_text("text")
         with pytest.raises(EndomotionError, match="not a readable checkpoint"):

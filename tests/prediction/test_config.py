@@ -46,3 +46,10 @@ def test_max_target_err_px_is_off_by_default_and_settable_from_a_preset_override
     assert PredictorTrainConfig().max_target_err_px is None
     assert load_config(PredictorTrainConfig, None, ["max_target_err_px=1.5"]).max_target_err_px == 1.5
     assert load_config(PredictorTrainConfig, None, ["max_target_err_px=null"]).max_target_err_px is None
+
+
+@pytest.mark.parametrize("kw", [dict(residual=1), dict(residual=3, history=True), dict(residual=True, history=True)])
+def test_residual_needs_history_and_an_order(kw):
+    with pytest.raises(ConfigError, match="residual"):
+        PredictorTrainConfig(**kw)
+    assert PredictorTrainConfig(history=True, residual=2).residual == 2

@@ -4,6 +4,7 @@ import pytest
 import torch
 
 from endomotion.prediction.model import MotionPredictor, predict
+from endomotion.prediction.taylor import taylor
 
 from ..conftest import last_motion_predictor
 
@@ -66,3 +67,25 @@ class TestHistory:
         with torch.no_grad():
             a, b = m(clip, torch.zeros(1, 3, 4, 2)), m(clip, torch.full((1, 3, 4, 2), 5.0))
         assert (a - b).abs().max() > 1e-3
+
+
+class TestResidual:
+    @pytest.mark.parametrize("order", [0, 1, 2])
+    def test_starts_at_the_taylor_extrapolation(self, order):
+        m = MotionPredictor("resnet18", recall=5, preview=2, history=True, residual=order, fc_init_std=0.0).eval()
+        hist = torch.randn(2, 4, 4, 2) * 8  # pixels at 240x320
+        with torch.no_grad():
+            out = predict(m, torch.rand(2, 5, 3, 48, 64), hist, (48, 64))
+        torch.testing.assert_close(out, taylor(hist, order, 2, (240, 320)), atol=1e-3, rtol=1e-4)
+
+    def test_the_correction_is_learned_on_top(self):
+        m = MotionPredictor("resnet18", recall=4, history=True, residual=1, fc_init_std=0.1).eval()
+        clip, hist = torch.rand(1, 4, 3, 48, 64), torch.randn(1, 3, 4, 2)
+        with torch.no_grad():
+            assert (m(clip, hist) - taylor(hist, 1, 1, (48, 64))).abs().max() > 1e-3
+
+    def test_needs_history_and_a_known_order(self):
+        with pytest.raises(ValueError, match="residual"):
+            MotionPredictor("resnet18", recall=4, residual=1)
+        with pytest.raises(ValueError, match="residual"):
+            MotionPredictor("resnet18", recall=4, history=True, residual=3)

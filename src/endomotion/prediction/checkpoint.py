@@ -24,7 +24,8 @@ def save_predictor(path: str | os.PathLike, model: MotionPredictor, meta: dict) 
     """Write ``{"format": "endomotion-predictor", "version": 1, "state_dict", "meta"}`` atomically; ``meta``
     gets the model's ``backbone``, ``recall``, ``preview``, ``history`` and the ``resolution``."""
     meta = {**meta, "backbone": model.backbone_name, "recall": model.recall, "preview": model.preview,
-            "history": model.history, "resolution": RESOLUTION, "library_version": __version__}
+            "history": model.history, "residual": model.residual, "resolution": RESOLUTION,
+            "library_version": __version__}
     return ck.save_checkpoint(path, "predictor", model.state_dict(), meta)
 
 
@@ -42,14 +43,20 @@ def load_predictor(path: str | os.PathLike, device: str | torch.device = "cpu") 
     sd, meta = ck.read_checkpoint(p, "predictor")
     meta.setdefault("resolution", RESOLUTION)
     meta["history"] = bool(meta.get("history", False))
+    meta["residual"] = meta.get("residual")
+    if meta["residual"] is not None and (not isinstance(meta["residual"], int) or isinstance(meta["residual"], bool)
+                                         or meta["residual"] not in (0, 1, 2) or not meta["history"]):
+        raise CheckpointError(f"{p}: field 'meta.residual' is {meta['residual']!r}, expected null or a Taylor order "
+                              "0, 1, 2 (with history)")
     if meta.get("backbone") not in BACKBONES:
         raise CheckpointError(f"{p}: field 'meta.backbone' is {meta.get('backbone')!r}, "
                               f"expected one of {', '.join(BACKBONES)}")
     for field in ("recall", "preview"):
         if not isinstance(meta.get(field), int) or isinstance(meta.get(field), bool):
             raise CheckpointError(f"{p}: field 'meta.{field}' is {meta.get(field)!r}, expected an integer")
-    model = MotionPredictor(meta["backbone"], meta["recall"], meta["preview"], history=meta["history"])
+    model = MotionPredictor(meta["backbone"], meta["recall"], meta["preview"], history=meta["history"],
+                            residual=meta["residual"])
     what = (f"MotionPredictor({meta['backbone']}, recall={meta['recall']}, preview={meta['preview']}, "
-            f"history={meta['history']})")
+            f"history={meta['history']}, residual={meta['residual']})")
     ck.load_state_dict_checked(model, sd, p, what)
     return model.to(device).eval(), meta

@@ -22,6 +22,8 @@ class PredictorTrainConfig:
     input_size: tuple[int, int] = (240, 320)   # (H, W) the predictor sees (targets stay in 240x320 pixels)
     # also feed the N-1 recall motions to the predictor (ours, not the paper's)
     history: bool = False
+    # with history: predict a correction to the Taylor O(residual) extrapolation of the history (ours; null: off)
+    residual: int | None = None
     # sequences
     recall: int = 14                           # N recall frames
     preview: int = 1                           # M preview frames (M > 1: cumulative multi-step targets)
@@ -90,3 +92,7 @@ class PredictorTrainConfig:
                               f"got {self.max_target_err_px}")
         if self.lam_sign not in (-1.0, 1.0):
             raise ConfigError(f"lam_sign must be -1 or +1, got {self.lam_sign}")
+        if self.residual is not None and (self.residual not in (0, 1, 2) or isinstance(self.residual, bool)
+                                          or not self.history):
+            raise ConfigError(f"residual must be null or a Taylor order 0, 1 or 2 and needs history: true, "
+                              f"got {self.residual!r} (history {self.history})")

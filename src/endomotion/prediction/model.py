@@ -9,6 +9,7 @@ from torch import Tensor, nn
 from .. import WORK_SIZE
 from ..geometry import rescale_duv
 from ..models.resnet import BACKBONES, FEATURES, imagenet_statistics, init_regression_head, resnet_backbone
+from .taylor import taylor
 
 __all__ = ["MotionPredictor", "BACKBONES", "motion_predictor", "predict"]
 
@@ -31,10 +32,15 @@ class MotionPredictor(nn.Module):
     whose features are concatenated with the pooled image features before a two-layer head; inputs and
     outputs of that path are scaled by ``W / 16`` so one model works at any input size.
 
+    With ``residual=K`` (ours; needs ``history``) the network predicts a correction to the Taylor O(K)
+    extrapolation of the history, and the output is that extrapolation plus the correction. With the head's
+    last layer initialised near zero, training starts at the baseline it must beat instead of at "no motion".
+
     Args:
         backbone: ``resnet18`` | ``resnet34`` | ``resnet50`` (``weights=None``: no downloads; the paper started
             from ImageNet weights, which cannot be fetched here).
         recall: N. preview: M. history: condition on the recall motions.
+        residual: ``None``, or the Taylor order (0, 1, 2) whose extrapolation of the history the output corrects.
         fc_init_std: standard deviation of the last layer's weights (bias zero): predictions start near 0.
 
     Raises:
@@ -42,10 +48,15 @@ class MotionPredictor(nn.Module):
     """
 
     def __init__(self, backbone: str = "resnet34", recall: int = 14, preview: int = 1, *, history: bool = False,
-                 fc_init_std: float = 1e-3):
+                 residual: int | None = None, fc_init_std: float = 1e-3):
         super().__init__()
         self.backbone_name, self.recall, self.preview = backbone, int(recall), int(preview)
         self.history = bool(history)
+        if residual is not None and (not self.history or int(residual) not in (0, 1, 2)
+                                     or self.recall - 1 < int(residual) + 1):
+            raise ValueError(f"residual must be None or a Taylor order 0, 1, 2 (with history and enough recall "
+                             f"motions), got {residual!r} with history={self.history}")
+        self.residual = None if residual is None else int(residual)
         # with history the ResNet returns its pooled features and the head below is the last layer
         self.net = resnet_backbone(backbone, 3 * self.recall, None if self.history else 8 * self.preview,
                                    fc_init_std=fc_init_std)
@@ -74,7 +85,11 @@ class MotionPredictor(nn.Module):
         unit = clip.shape[-1] / HISTORY_UNITS
         h = self.history_net(history.to(x.dtype).flatten(1) / unit)
         out = self.head(torch.cat([self.net(x), h], dim=1))
-        return (out * unit).view(b, self.preview, 4, 2)
+        out = (out * unit).view(b, self.preview, 4, 2)
+        if self.residual is not None:
+            out = out + taylor(history.to(out.dtype), self.residual, self.preview,
+                               (clip.shape[-2], clip.shape[-1])).to(out.dtype)
+        return out
 
 
 def predict(model: MotionPredictor, recall: Tensor, history: Tensor | None = None,
@@ -92,6 +107,6 @@ def predict(model: MotionPredictor, recall: Tensor, history: Tensor | None = Non
 
 
 def motion_predictor(backbone: str = "resnet34", recall: int = 14, preview: int = 1, *,
-                     history: bool = False) -> MotionPredictor:
+                     history: bool = False, residual: int | None = None) -> MotionPredictor:
     """Builder, as torchvision's ``resnet34()``."""
-    return MotionPredictor(backbone, recall, preview, history=history)
+    return MotionPredictor(backbone, recall, preview, history=history, residual=residual)

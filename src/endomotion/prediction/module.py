@@ -41,7 +41,8 @@ class PredictionModule(L.LightningModule):
     def __init__(self, cfg: PredictorTrainConfig, estimator=None, sigma: float | None = None):
         super().__init__()
         self.cfg = cfg
-        self.model = MotionPredictor(cfg.backbone, cfg.recall, cfg.preview, history=cfg.history)
+        self.model = MotionPredictor(cfg.backbone, cfg.recall, cfg.preview, history=cfg.history,
+                                     residual=cfg.residual)
         if cfg.targets == "online" and estimator is None:
             raise ValueError("targets='online' needs an estimator")
         self._estimator = [estimator]  # a list: not a submodule, so it stays out of the checkpoint
