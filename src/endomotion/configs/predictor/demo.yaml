@@ -1,6 +1,7 @@
 # Small enough for 2 CPU cores (the embedded demo): ResNet-18 at 96x128 that also sees the recall motions
-# (history: ours, not the paper's; docs/prediction.md) and corrects their Taylor O(1) extrapolation (residual), targets from the offline motion table (conjugated
-# exactly through the geometric augmentation: no estimator pass per step), all sequences with anchors
+# (history: ours, not the paper's; docs/prediction.md) and corrects their Taylor O(1) extrapolation
+# (residual), targets from the offline motion table (conjugated exactly through the geometric
+# augmentation: no estimator pass per step), all sequences with anchors
 # drawn 5x as often (anchor_weight's default). A few CPU minutes; see docs/prediction.md for longer runs.
 # The rest (N = 14, M = 1, dn = dc = 5, lambda = 0.1, Adam, the geometric augmentation) are the defaults.
 backbone: resnet18
