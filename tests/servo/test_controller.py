@@ -81,3 +81,16 @@ def test_bad_options():
         make(max_v=-1.0)
     with pytest.raises(ValueError):
         make(sigma=float("nan"))
+
+
+
+def test_a_degenerate_motion_is_a_zero_twist_not_an_exception():
+    """All four corners sent onto the image centre: no homography. The controller answers zero ("invalid"), and
+    the watchdog does not keep sending the previous twist."""
+    c = make()
+    assert not c.update(pan(5.0), now=0.0).is_zero()
+    h, w = LAW.intrinsics.size
+    corners = np.array([[0, 0], [w - 1, 0], [w - 1, h - 1], [0, h - 1]], float)
+    collapsed = np.array([(w - 1) / 2, (h - 1) / 2]) - corners
+    assert c.update(collapsed, now=0.1).is_zero() and c.reason in ("invalid", "static")
+    assert c.command(0.2).is_zero()

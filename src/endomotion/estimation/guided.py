@@ -39,7 +39,7 @@ import torch
 from torch import Tensor
 
 from ..geometry import duv_to_homography, homography_to_duv
-from .base import EstimatorOutput, check_pair
+from .base import EstimatorOutput, check_pair, network_of
 from .features import content_mask
 
 __all__ = ["GuidedEstimator", "corner_error", "gray_uint8", "translation_prior", "SOURCES", "NETWORK_MODES"]
@@ -172,7 +172,7 @@ class GuidedEstimator:
     # the prior's network is this estimator's network: Lightning moves it, fingerprints hash it
     @property
     def model(self) -> torch.nn.Module | None:
-        return getattr(self.prior, "model", None)
+        return network_of(self.prior)  # .model of the deep estimator, .module of the authors' TorchScript
 
     @property
     def meta(self) -> dict:

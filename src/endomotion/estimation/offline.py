@@ -210,8 +210,8 @@ def _complete_parts(parts: Path, vid: str) -> list[Path] | None:
     return None
 
 
-_RUNTIME = frozenset({"name", "device", "batch_size", "channels_last", "last_inliers", "last_source", "meta",
-                      "weights"})
+_RUNTIME = frozenset({"name", "device", "batch_size", "channels_last", "last_inliers", "last_source",
+                      "last_network", "meta", "weights"})
 """Estimator attributes that are not settings of its output (how and where it runs, what it last did)."""
 
 

@@ -69,7 +69,19 @@ class HoldoutConfig:
         return d
 
     def digest(self) -> str:
-        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:12]
+        """Of the options, with each texture by its file name and content digest (not its absolute path, so the
+        same videos are reused wherever the checkout lives)."""
+        d = self.to_dict()
+        for key in ("textures", "flap_textures"):
+            d[key] = [_file_identity(t) for t in d.get(key) or []]
+        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def _file_identity(path: str) -> str:
+    p = Path(path)
+    if not p.is_file():
+        return p.name
+    return f"{p.name}:{hashlib.blake2b(p.read_bytes(), digest_size=8).hexdigest()}"
 
 
 def holdout_videos(cfg: HoldoutConfig) -> list[dict[str, Any]]:

@@ -99,16 +99,24 @@ class ServoController:
             tw, why = Twist.zero(), "invalid"
         else:
             d = d.reshape(1, 4, 2)
-            self.label = str(classify_motion(d, self.sigma, size=self.law.intrinsics.size,
-                                             dominance=self.dominance)[0])
+            try:
+                self.label = str(classify_motion(d, self.sigma, size=self.law.intrinsics.size,
+                                                 dominance=self.dominance)[0])
+            except (ValueError, RuntimeError):
+                self.label = "invalid"
             conf_bad = (self.max_err_px is not None and err_px is not None
                         and not (float(err_px) <= self.max_err_px))  # NaN (unknown) is not <=: rejected
-            if self.label == "static":
+            if self.label == "invalid":
+                tw, why = Twist.zero(), "invalid"
+            elif self.label == "static":
                 tw, why = Twist.zero(), "static"
             elif conf_bad:
                 tw, why = Twist.zero(), "low_confidence"
             else:
-                tw, why = saturate(self.law.twist_from_duv(d[0]), self.max_v, self.max_w), "ok"
+                try:  # a finite but degenerate motion (singular homography) is invalid, never an exception here
+                    tw, why = saturate(self.law.twist_from_duv(d[0]), self.max_v, self.max_w), "ok"
+                except (ValueError, RuntimeError, np.linalg.LinAlgError):
+                    tw, why = Twist.zero(), "invalid"
         self._twist, self._update_reason, self.reason = tw, why, why
         return tw
 
