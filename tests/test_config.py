@@ -25,6 +25,10 @@ from endomotion.prediction.config import PredictorTrainConfig
 # the presets as they were before namespaces and _base_ (src/endomotion/configs/*.yaml at 2d51289), verbatim
 FLAT = json.loads((Path(__file__).parent / "fixtures" / "flat_presets.json").read_text())
 NAMESPACE = {PredictorTrainConfig: "predictor", EstimatorTrainConfig: "estimator"}
+# deliberate changes since the flat presets, each with its reason: the default estimator became `guided`
+# (session 7, docs/estimator.md); the demo's predictor corrects Taylor O(1) of its history (docs/prediction.md)
+CHANGED = {"cholec80": {"estimator": "guided"}, "demo": {"residual": 1}}
+NEW_PRESETS = {"estimator/real"}  # presets that did not exist then (fine-tuning on real textures)
 
 
 def test_namespaces_name_their_schemas():
@@ -49,13 +53,13 @@ class TestBehaviourUnchanged:
     @pytest.mark.parametrize("old", sorted(FLAT))
     def test_every_old_preset_resolves_as_before(self, old):
         cls = schema(old)
-        before = to_dict(from_dict(cls, FLAT[old]))
+        before = to_dict(from_dict(cls, {**FLAT[old], **CHANGED.get(old, {})}))
         new = PRESET_ALIASES.get(old, f"predictor/{old}")
         assert same(resolved(cls, new), before)
         assert same(resolved(cls, old), before)  # the old name (an alias, or unchanged for the predictor)
 
     def test_every_shipped_preset_is_covered(self):
-        covered = {PRESET_ALIASES.get(n, f"predictor/{n}") for n in FLAT}
+        covered = {PRESET_ALIASES.get(n, f"predictor/{n}") for n in FLAT} | NEW_PRESETS
         assert set(preset_names()) == covered
 
     @pytest.mark.parametrize("name", preset_names())

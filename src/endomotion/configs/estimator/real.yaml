@@ -13,11 +13,9 @@ textures:
   - ../shared/data/endo.mp4
   - ../shared/data/endo_crops_240x320.npy
   - ../shared/data/textures
-texture_share: 0.5   # with a DB: half of each batch real stills, half synthetic still-camera pairs
-camera_prior: 0.5
-camera_shading: 0.7
-epochs: 4
-steps_per_epoch: 300  # 1200 steps in all
+# texture_share (0.5: with a DB, half of each batch real stills), camera_prior 0.5, camera_shading 0.7 and
+# 300 steps per epoch come from the base and the defaults
+epochs: 4             # 1200 steps in all
 lr: 1.0e-4           # a gentle fine-tune of a trained network
 lr_step: 2
 seed: 3
