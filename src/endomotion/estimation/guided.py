@@ -30,6 +30,7 @@ for the prior it is ``prior_err_px``.
 
 from __future__ import annotations
 
+import functools
 import math
 from concurrent.futures import ThreadPoolExecutor
 
@@ -419,11 +420,17 @@ def gray_uint8(img: Tensor) -> np.ndarray:
     return np.ascontiguousarray(g.to("cpu", torch.uint8).numpy())
 
 
+@functools.lru_cache(maxsize=8)
+def _hann(h: int, w: int) -> np.ndarray:
+    """The phase correlation's Hann window of an ``(h, w)`` image (made once per size: it is read only)."""
+    return cv2.createHanningWindow((w, h), cv2.CV_32F)
+
+
 def translation_prior(ga: np.ndarray, gb: np.ndarray) -> np.ndarray:
     """``H_t_from_tn`` (3x3) of the translation that a phase correlation of the two gray frames (at half size,
     Hann window) finds: content at ``x`` in ``ga`` appears at ``x + s`` in ``gb``."""
     a, b = cv2.pyrDown(ga).astype(np.float32), cv2.pyrDown(gb).astype(np.float32)
-    win = cv2.createHanningWindow((a.shape[1], a.shape[0]), cv2.CV_32F)
+    win = _hann(a.shape[0], a.shape[1])
     (sx, sy), _ = cv2.phaseCorrelate(a, b, win)
     sx, sy = 2.0 * sx, 2.0 * sy
     if not (math.isfinite(sx) and math.isfinite(sy)):

@@ -122,11 +122,8 @@ def build_estimators(names: list[str], *, weights: list[str | Path] | None = Non
                 dtype = {None: "fp32", torch.bfloat16: "bf16", torch.float16: "fp16"}[net.amp_dtype]
                 passes = net.refine + 1
                 label = f"{e.name} {Path(w).name}" if many else e.name
-                if name == "guided":
-                    label = f"{label} ({net.name}"
-                    out.estimators[f"{label}, {passes} pass{'es' if passes > 1 else ''}, {dtype})"] = e
-                    continue
-                out.estimators[f"{label} ({passes} pass{'es' if passes > 1 else ''}, {dtype})"] = e
+                parts = ([net.name] if net is not e else []) + [f"{passes} pass{'es' if passes > 1 else ''}", dtype]
+                out.estimators[f"{label} ({', '.join(parts)})"] = e
             continue
         e = make_estimator(name, weights=loftr_weights if name == "loftr" else None, device=device)
         out.estimators[e.name] = e
