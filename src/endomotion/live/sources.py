@@ -558,9 +558,9 @@ def _av_frames(container, *, live: bool) -> Iterator:
         tb = float(stream.time_base) if stream.time_base else None
         start = stream.start_time * tb if (not live and tb and stream.start_time is not None) else None
         yield _Opened(fps)
-        i, bad = 0, 0
+        i, bad, ended = 0, 0, False
         packets = container.demux(stream)
-        while True:
+        while not ended:
             try:
                 packet = next(packets)
             except StopIteration:
@@ -568,22 +568,24 @@ def _av_frames(container, *, live: bool) -> Iterator:
             except av.ExitError:
                 raise _Stalled() from None
             except (av.FFmpegError, OSError) as e:
-                if not live:
-                    st.error = f"reading failed at frame {i}: {_av_reason(e)}"
-                    break
-                raise _Ended(f"reading failed after {i} frames: {_av_reason(e)}") from None
+                if live:
+                    raise _Ended(f"reading failed after {i} frames: {_av_reason(e)}") from None
+                st.error, ended = f"reading failed at frame {i}: {_av_reason(e)}", True
+                packet = None
             try:
-                frames = packet.decode()
+                frames = packet.decode() if packet is not None else _drain(stream)
             except av.ExitError:
                 raise _Stalled() from None
             except (av.FFmpegError, OSError) as e:
-                if not live:
-                    st.error = f"decoding failed at frame {i}: {_av_reason(e)}"
-                    break
-                bad += 1
-                if bad > _LIVE_BAD_PACKETS:
-                    raise _Ended(f"{bad} undecodable packets in a row after {i} frames: {_av_reason(e)}") from None
-                continue
+                if not live:  # a file ends at its first damaged packet, with the frames the decoder still holds
+                    st.error, ended = f"decoding failed at frame {i}: {_av_reason(e)}", True
+                    frames = _drain(stream)
+                else:
+                    bad += 1
+                    if bad > _LIVE_BAD_PACKETS:
+                        raise _Ended(f"{bad} undecodable packets in a row after {i} frames: {_av_reason(e)}") \
+                            from None
+                    continue
             bad = 0
             for frame in frames:
                 st._count(frame)
@@ -600,6 +602,16 @@ def _av_frames(container, *, live: bool) -> Iterator:
             raise _Ended(f"truncated or damaged ({st.describe()})")
     finally:
         container.close()
+
+
+def _drain(stream) -> list:
+    """The frames a decoder still holds (it is flushed); none if flushing fails too."""
+    import av
+
+    try:
+        return stream.codec_context.decode(None)
+    except (av.FFmpegError, OSError):
+        return []
 
 
 # -- folders of images
