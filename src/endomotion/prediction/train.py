@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import lightning as L
+import numpy as np
 import torch
 
 from ..config import from_dict, to_dict
@@ -19,7 +20,7 @@ from .config import PredictorTrainConfig
 from .data import SequenceDataModule
 from .module import PredictionModule
 
-__all__ = ["train_predictor", "shipped_estimator_warning", "RESUME_IGNORED", "RUN_OUTPUTS"]
+__all__ = ["train_predictor", "training_fps", "shipped_estimator_warning", "RESUME_IGNORED", "RUN_OUTPUTS"]
 
 RESUME_IGNORED = ("epochs", "num_workers", "progress_bar", "out_dir")
 """Options that may differ when a run folder is resumed: they do not change what is learned. ``epochs`` says
@@ -65,6 +66,15 @@ def shipped_estimator_warning(db: str | os.PathLike, table_meta: dict, estimator
     what = " and ".join(w for w, on in (("the motion table's motions", table), ("the online targets", online)) if on)
     return (f"{what} come from the shipped estimator network, trained on synthetic video and a few real stills only; "
             "train one on this dataset's still segments (docs/recipe-cholec80.md)")
+
+
+def training_fps(db: str | os.PathLike, videos: list[str]) -> float | None:
+    """The frame rate of the training videos (their median, in frames per second), which gives ``dn`` and ``dc``
+    their meaning in time: a live stream at another rate is resampled to it (``docs/live.md``). None: unknown."""
+    from ..io.store import FrameStore
+
+    rates = [e.fps for e in FrameStore(db).videos() if e.id in set(videos) and e.fps and e.fps > 0]
+    return float(np.median(rates)) if rates else None
 
 
 def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: PredictorTrainConfig | dict | None = None,
@@ -130,6 +140,7 @@ def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: Pr
         sd, state = read_checkpoint(src, "predictor")  # weights_only=True, as every checkpoint read
         load_state_dict_checked(module.model, sd, src)
         meta = {"dn": cfg.dn, "dc": cfg.dc, "input_size": list(cfg.input_size), "sigma": dm.sigma,
+                "fps": training_fps(db, dm.train_videos),
                 "trained_on": str(Path(db).resolve().name), "targets": cfg.targets, "estimator": cfg.estimator,
                 "command": command or " ".join(sys.argv),
                 "best": {"monitor": monitor, "value": float(best.best_model_score or float("nan"))},
