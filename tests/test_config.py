@@ -27,7 +27,8 @@ FLAT = json.loads((Path(__file__).parent / "fixtures" / "flat_presets.json").rea
 NAMESPACE = {PredictorTrainConfig: "predictor", EstimatorTrainConfig: "estimator"}
 # deliberate changes since the flat presets, each with its reason: the default estimator became `guided`
 # (session 7, docs/estimator.md); the demo's predictor corrects Taylor O(1) of its history (docs/prediction.md)
-CHANGED = {"cholec80": {"estimator": "guided"}, "demo": {"residual": 1}}
+CHANGED = {"cholec80": {"estimator": "guided"},
+           "demo": {"residual": 1, "photometric": {"hue": 0.0, "fog_p": 0.0}}}
 NEW_PRESETS = {"estimator/real"}  # presets that did not exist then (fine-tuning on real textures)
 
 

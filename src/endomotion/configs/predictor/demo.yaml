@@ -4,6 +4,8 @@
 # augmentation: no estimator pass per step), all sequences with anchors
 # drawn 5x as often (anchor_weight's default). A few CPU minutes; see docs/prediction.md for longer runs.
 # The rest (N = 14, M = 1, dn = dc = 5, lambda = 0.1, Adam, the geometric augmentation) are the defaults.
+# Photometric augmentation without the hue jitter and the fog: on 2 CPU cores kornia's HSV round trip and plasma
+# took ~60 % of a training step (benchmarks/photometric.py), and the synthetic world has neither hue shifts nor haze.
 backbone: resnet18
 input_size: [96, 128]
 history: true
@@ -20,3 +22,6 @@ gamma: 0.3
 val_every: 4
 num_workers: 2
 precision: "32"
+photometric:
+  hue: 0.0
+  fog_p: 0.0
