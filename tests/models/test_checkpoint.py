@@ -17,6 +17,7 @@ from endomotion.models.checkpoint import (
     CHECKPOINT_VERSION,
     CONVENTION,
     check_state_dict,
+    checkpoint_kind,
     load_state_dict_checked,
     plain,
     read_checkpoint,
@@ -155,6 +156,25 @@ class TestLightning:
         assert "Lightning checkpoint of a motion predictor, not of an estimator (give it to --checkpoint)" in msg, msg
         torch.save(lightning(tiny().state_dict(), {"backbone": "resnet18", "rho": 48.0}), tmp_path / "e.ckpt")
         assert "(give it to --weights)" in one_line_error(tmp_path / "e.ckpt", "predictor")
+
+
+class TestCheckpointKind:
+    def test_ours_and_lightning(self, tmp_path):
+        for kind in CHECKPOINT_KINDS:
+            assert checkpoint_kind(save_checkpoint(tmp_path / f"{kind}.pt", kind, tiny().state_dict())) == kind
+        torch.save(lightning(tiny().state_dict(), {"backbone": "resnet18", "recall": 4}), tmp_path / "p.ckpt")
+        torch.save(lightning(tiny().state_dict(), {"backbone": "resnet18", "rho": 48.0}), tmp_path / "e.ckpt")
+        assert checkpoint_kind(tmp_path / "p.ckpt") == "predictor" and checkpoint_kind(tmp_path / "e.ckpt") == "estimator"
+
+    def test_errors_are_one_line(self, tmp_path):
+        (tmp_path / "notes.txt").write_text("not a checkpoint")
+        torch.save({"format": "endomotion-other", "version": 1}, tmp_path / "other.pt")
+        torch.save(lightning(tiny().state_dict(), {"backbone": "resnet18"}), tmp_path / "none.ckpt")
+        for name, want in [("missing.pt", "no such checkpoint"), ("notes.txt", "not a readable checkpoint"),
+                           ("other.pt", "field 'format' is 'endomotion-other'"), ("none.ckpt", "names no single kind")]:
+            with pytest.raises(CheckpointError) as e:
+                checkpoint_kind(tmp_path / name)
+            assert want in str(e.value) and name in str(e.value) and "\n" not in str(e.value), str(e.value)
 
 
 class TestCheckStateDict:

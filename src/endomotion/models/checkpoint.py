@@ -39,6 +39,7 @@ __all__ = [
     "CONVENTION",
     "CheckpointKind",
     "check_state_dict",
+    "checkpoint_kind",
     "is_torchscript_file",
     "load_state_dict_checked",
     "plain",
@@ -235,6 +236,41 @@ def read_checkpoint(path: str | os.PathLike, kind: str) -> tuple[dict[str, Tenso
         return _read_lightning(obj, p, spec)
     raise CheckpointError(f"{p}: not an endomotion {spec.label} checkpoint (no format key, "
                           "and no Lightning weights prefixed 'model.')")
+
+
+def checkpoint_kind(path: str | os.PathLike) -> str:
+    """The kind (a key of :data:`CHECKPOINT_KINDS`: ``estimator`` | ``predictor``) of one of our checkpoints or a
+    Lightning checkpoint of our training (told apart by its configuration's marker), read with
+    ``torch.load(weights_only=True)``.
+
+    Raises:
+        CheckpointError: missing file, a TorchScript archive, not a PyTorch file, a pickled object inside, an
+            unknown ``format``, neither of our formats nor a Lightning checkpoint of our training.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise CheckpointError(f"{p}: no such checkpoint")
+    if is_torchscript_file(p):
+        raise CheckpointError(f"{p}: is a TorchScript file, not an endomotion checkpoint")
+    obj = _load_plain(p)
+    if not isinstance(obj, dict):
+        raise CheckpointError(f"{p}: not an endomotion checkpoint ({_type(obj)}, not a dict)")
+    if "format" in obj:
+        for name, spec in CHECKPOINT_KINDS.items():
+            if obj["format"] == spec.format:
+                return name
+        known = ", ".join(repr(k.format) for k in CHECKPOINT_KINDS.values())
+        raise CheckpointError(f"{p}: field 'format' is {obj['format']!r}, this library reads {known}")
+    if isinstance(obj.get("state_dict"), dict) and any(str(k).startswith("model.") for k in obj["state_dict"]):
+        hp = obj.get("hyper_parameters") if isinstance(obj.get("hyper_parameters"), dict) else {}
+        cfg = hp.get("config", hp) if isinstance(hp.get("config", hp), dict) else {}
+        found = [name for name, spec in CHECKPOINT_KINDS.items() if spec.marker in cfg]
+        if len(found) == 1:
+            return found[0]
+        raise CheckpointError(f"{p}: a Lightning checkpoint whose configuration names no single kind "
+                              f"({', '.join(CHECKPOINT_KINDS)})")
+    raise CheckpointError(f"{p}: not an endomotion checkpoint (no format key, and no Lightning weights prefixed "
+                          "'model.')")
 
 
 # ------------------------------------------------------------------------------------------------ fitting
