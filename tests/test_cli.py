@@ -9,7 +9,7 @@ import pytest
 from endomotion.cli import build_parser, main
 
 COMMANDS = ["synth", "fov", "prepare", "info", "estimate", "train-estimator", "train", "evaluate", "report", "segments", "stats",
-            "bench-estimators", "demo"]
+            "bench-estimators", "export", "demo"]
 
 
 def run(*args):

@@ -68,6 +68,7 @@ TRUNCATED_MODES = _Choices(".data.prepare", "TRUNCATED_MODES")
 CAMERA_MODES = _Choices(".data.synth", "CAMERA_MODES")
 EVALUATION_TARGETS = _Choices(".evaluation.evaluate", "TARGETS")
 EVALUATION_INPUTS = _Choices(".evaluation.evaluate", "INPUTS")
+EXPORT_FORMATS = _Choices(".deploy.export", "EXPORT_FORMATS")
 
 
 def _add_deep_options(s, many: bool = False) -> None:
@@ -364,6 +365,14 @@ def cmd_stats(args) -> int:
     return 0
 
 
+def cmd_export(args) -> int:
+    from .deploy.export import export_model
+
+    out = export_model(args.checkpoint, args.out, args.format, opset=args.opset, overwrite=args.overwrite)
+    print(f"exported {out} ({out.stat().st_size / 1e6:.1f} MB, {args.format})")
+    return 0
+
+
 def cmd_demo(args) -> int:
     _quiet_lightning()
     from .demo import run_demo
@@ -565,6 +574,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="bar chart PNG (a table with err_px also gets its histogram beside it, NAME_err_px.png)")
     s.add_argument("--json", type=Path, help="write the distribution as JSON")
     s.set_defaults(func=cmd_stats)
+
+    s = sub.add_parser("export", help="export a predictor or estimator checkpoint to ONNX or TorchScript "
+                                      "(the network alone; docs/export.md)", formatter_class=fmt)
+    s.add_argument("checkpoint", type=Path, help="predictor.pt, estimator.pt or a Lightning .ckpt of training")
+    _add_choice(s, "--format", choices=EXPORT_FORMATS, default="onnx")
+    s.add_argument("--out", type=Path, help="output file (default: CHECKPOINT with .onnx / .ts)")
+    s.add_argument("--opset", type=_positive_int, default=17, help="ONNX opset")
+    s.add_argument("--overwrite", action="store_true", help="replace an existing output file")
+    s.set_defaults(func=cmd_export)
 
     s = sub.add_parser("demo", help="run the whole pipeline on the embedded default (synthetic data)",
                        formatter_class=fmt)
