@@ -578,7 +578,8 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("export", help="export a predictor or estimator checkpoint to ONNX or TorchScript "
                                       "(the network alone; docs/export.md)", formatter_class=fmt)
     s.add_argument("checkpoint", type=Path, help="predictor.pt, estimator.pt or a Lightning .ckpt of training")
-    _add_choice(s, "--format", choices=EXPORT_FORMATS, default="onnx")
+    _add_choice(s, "--format", choices=EXPORT_FORMATS, default="onnx",
+                help="onnx: for onnxruntime; torchscript: a traced module (TorchScript is deprecated in torch 2.9+)")
     s.add_argument("--out", type=Path, help="output file (default: CHECKPOINT with .onnx / .ts)")
     s.add_argument("--opset", type=_positive_int, default=17, help="ONNX opset")
     s.add_argument("--overwrite", action="store_true", help="replace an existing output file")

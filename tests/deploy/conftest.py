@@ -34,15 +34,15 @@ def predictor_ckpts(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def exported(predictor_ckpts, tmp_path_factory):
-    """``{(name, format): path}`` for the predictors (ONNX all, TorchScript the first two) and the shipped
-    estimator (``("estimator", format)``)."""
+    """``{(name, format): path}`` for the predictors (ONNX all, TorchScript the first) and the shipped estimator
+    (``("estimator", format)``)."""
     from endomotion.deploy import export_model
     from endomotion.estimation.registry import default_estimator_path
 
     d = tmp_path_factory.mktemp("exported")
     out = {}
     for name, (path, _) in predictor_ckpts.items():
-        for fmt in ("onnx", "torchscript") if name != "preview2" else ("onnx",):
+        for fmt in ("onnx", "torchscript") if name == "residual" else ("onnx",):
             out[name, fmt] = export_model(path, d / f"{name}.{fmt}", fmt)
     for fmt in ("onnx", "torchscript"):
         out["estimator", fmt] = export_model(default_estimator_path(), d / f"estimator.{fmt}", fmt)

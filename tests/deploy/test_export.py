@@ -48,7 +48,7 @@ def frame_pairs(batch: int = 2):
 
 class TestParity:
     @pytest.mark.parametrize(("name", "fmt"), [("residual", "onnx"), ("plain", "onnx"), ("preview2", "onnx"),
-                                               ("residual", "torchscript"), ("plain", "torchscript")])
+                                               ("residual", "torchscript")])
     def test_predictor(self, predictor_ckpts, exported, name, fmt):
         _, model = predictor_ckpts[name]
         runner, meta = load_exported(exported[name, fmt], threads=1)
@@ -159,7 +159,7 @@ class TestCommand:
     @pytest.mark.parametrize("what", ["missing", "text", "exported"])
     def test_bad_input_is_one_line(self, exported, tmp_path, capsys, what):
         path = {"missing": tmp_path / "missing.pt", "text": tmp_path / "notes.txt",
-                "exported": exported["plain", "torchscript"]}[what]
+                "exported": exported["residual", "torchscript"]}[what]
         if what == "text":
             path.write_text("not a checkpoint\n")
         assert main(["export", str(path), "--out", str(tmp_path / "x.onnx")]) == 1

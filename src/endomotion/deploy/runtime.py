@@ -130,13 +130,16 @@ def read_exported_meta(path: str | os.PathLike) -> dict:
 
 
 # ------------------------------------------------------------------------------------------------ onnxruntime
-def _onnx_session(model: str | os.PathLike | bytes, threads: int | None):
+def _onnx_session(model: str | os.PathLike | bytes, threads: int | None, spin: bool = False):
     """A CPU :class:`onnxruntime.InferenceSession` with ``threads`` intra-op threads (default
-    :func:`default_threads`), one inter-op thread, all graph optimisations."""
+    :func:`default_threads`), one inter-op thread, all graph optimisations; ``spin=False``: its threads sleep
+    between calls instead of spinning (onnxruntime's default spins, taking cores from torch, decoding and the
+    estimator in the same loop)."""
     ort = _import("onnxruntime")
     so = ort.SessionOptions()
     so.intra_op_num_threads = int(threads or default_threads())
     so.inter_op_num_threads = 1
+    so.add_session_config_entry("session.intra_op.allow_spinning", "1" if spin else "0")
     so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
     so.log_severity_level = 3
     src = model if isinstance(model, bytes) else str(model)
