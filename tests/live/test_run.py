@@ -122,3 +122,24 @@ def test_bad_checkpoint_and_existing_output(pred_db, ckpt, tmp_path, capsys):
     with pytest.raises(SystemExit) as e:  # argparse: usage line and exit code 2
         main(["live", str(video), "--checkpoint", str(ckpt), "--intrinsics", "1,2,3"])
     assert e.value.code == 2 and "expected fx,fy,cx,cy" in capsys.readouterr().err
+
+
+def test_onnxruntime_backend_matches_torch(pred_db, ckpt, tmp_path, capsys):
+    """`export` then `live --backend onnxruntime` (and a .pt exported on the fly): within 0.05 px of torch."""
+    video = next((pred_db.parent / "v").glob("*.mp4"))
+    onnx = tmp_path / "p.onnx"
+    assert main(["export", str(ckpt), "--format", "onnx", "--out", str(onnx)]) == 0
+    runs = {}
+    for name, (ck, backend) in {"torch": (ckpt, "torch"), "onnx": (onnx, "onnxruntime"),
+                                "fly": (ckpt, "onnxruntime")}.items():
+        out = tmp_path / f"{name}.jsonl"
+        assert main(["live", str(video), "--checkpoint", str(ck), "--backend", backend, "--out", str(out),
+                     "--crop", "none", "--estimator", "orb", "--max-frames", "40"]) == 0, capsys.readouterr().err
+        runs[name] = {r["frame"]: np.asarray(r["duv"]) for r in _lines(out)}
+    assert len(runs["torch"]) == 17
+    for name in ("onnx", "fly"):
+        assert sorted(runs[name]) == sorted(runs["torch"])
+        mpd = max(float(np.linalg.norm(runs[name][f] - runs["torch"][f], axis=1).mean()) for f in runs["torch"])
+        assert mpd <= 0.05, (name, mpd)
+    assert main(["live", str(video), "--checkpoint", str(onnx), "--backend", "torch"]) == 2
+    _one_line_error(capsys)

@@ -553,7 +553,14 @@ def load_live_predictor(checkpoint, *, backend: str = "torch", device: str = "cp
             raise UsageError(f"{checkpoint}: an ONNX file runs with --backend onnxruntime")
         return load_predictor(checkpoint, device)
     if backend == "onnxruntime":
-        from ..deploy import load_onnx_predictor
+        from ..deploy import export_model, load_exported
 
-        return load_onnx_predictor(checkpoint)
+        if _onnx_suffix(checkpoint):
+            return load_exported(checkpoint, kind="predictor")
+        import tempfile
+        from pathlib import Path
+
+        with tempfile.TemporaryDirectory(prefix="endomotion-live-") as tmp:  # the session holds the model in memory
+            onnx = export_model(checkpoint, Path(tmp) / "predictor.onnx", "onnx", kind="predictor")
+            return load_exported(onnx, kind="predictor")
     raise UsageError(f"backend must be torch or onnxruntime, got {backend!r}")
