@@ -233,6 +233,7 @@ class Assistant:
         self.frames_held = 0        # frames repeated to fill a gap
         self.resets = 0             # buffer restarts (view change, long gap)
         self.skipped = 0            # predictions due but not made (an invalid motion in the recall)
+        self.network_pairs = 0      # pairs for which the guided estimator needed its network
         self.timings: dict[str, list[float]] = {k: [] for k in ("fov", "crop", "estimator", "predictor", "servo")}
         self.box: CropBox | None = None
         self.circle: Circle | None = None
@@ -448,6 +449,7 @@ class Assistant:
         err = float(out.err_px.reshape(-1)[0]) if getattr(out, "err_px", None) is not None else math.nan
         self._motions[a] = (duv, ok, err)
         self.timings["estimator"].append(self.clock() - t)
+        self.network_pairs += int(any(getattr(self.estimator, "last_network", None) or [False]))
 
     def _predict(self, m: int, start: float) -> Prediction | None:
         from ..data.sequences import resize_frames

@@ -1,0 +1,142 @@
+"""The live loop's latency on the CPU, per component and in total, torch vs onnxruntime in one run.
+
+Feeds a video (default the real clip ../shared/data/endo.mp4, 1280x720 at 25 fps, circular field of view) through
+:class:`endomotion.live.assistant.Assistant` as fast as it goes, once per backend, and reports per component
+p50/p99 in ms and as a share of the 40 ms frame budget at 25 fps: decode (PyAV, this process), field of view
+(one detection per check), crop (crop + resize to 240x320), estimator (one pair), predictor (one pass), servo
+(label, twist, trocar projection) and the latency of a prediction (frame decoded -> prediction, the ``latency_ms``
+of ``endomotion live``); throughput (frames per second through the loop, decoding included) and peak memory.
+
+    python benchmarks/live.py [--video V] [--checkpoint predictor.pt] [--estimator guided] [--threads 2] [--crop auto]
+
+Without --checkpoint a predictor of the demo's size is built with random weights (ResNet-18, N = 14 at 96x128,
+history, residual O(1)): the cost does not depend on the weights. The backends run one after the other on the same
+decoded frames, each after its own warm-up; on shared cores only ratios within one run compare.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import machine_header, md_table
+
+from endomotion.io.video import iter_frames
+from endomotion.live.assistant import Assistant, LiveConfig, load_live_predictor
+from endomotion.prediction.checkpoint import save_predictor
+from endomotion.prediction.model import MotionPredictor
+
+CLIP = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "endo.mp4"
+BUDGET_MS = 40.0
+
+
+def _demo_predictor(folder: Path) -> Path:
+    torch.manual_seed(0)
+    p = folder / "demo_shaped.pt"
+    m = MotionPredictor("resnet18", 14, 1, history=True, residual=1)
+    save_predictor(p, m, {"dn": 5, "dc": 5, "input_size": [96, 128], "sigma": 10.0, "fps": 25.0})
+    return p
+
+
+def _decode(video: Path) -> tuple[list[np.ndarray], list[float]]:
+    frames, times = [], []
+    it = iter_frames(video)
+    while True:
+        t = time.perf_counter()
+        try:
+            f = next(it)
+        except StopIteration:
+            break
+        times.append(time.perf_counter() - t)
+        frames.append(f)
+    return frames, times
+
+
+def _run(frames, predictor, meta, estimator: str, crop: str) -> dict:
+    from endomotion.estimation.registry import make_estimator
+
+    a = Assistant(predictor, make_estimator(estimator), meta, LiveConfig(crop=crop))
+    a.warmup()
+    lat = []
+    t0 = time.perf_counter()
+    for i, f in enumerate(frames):
+        p = a.push(f, i / 25.0)
+        if p is not None:
+            lat.append(p.latency_ms / 1e3)
+    wall = time.perf_counter() - t0
+    return {"timings": dict(a.timings), "latency": lat, "wall": wall, "frames": len(frames),
+            "network_pairs": a.network_pairs, "pairs": len(a.timings["estimator"])}
+
+
+def _row(name: str, values: list[float]) -> list:
+    if not values:
+        return [name, 0, "-", "-", "-", "-"]
+    v = np.asarray(values) * 1e3
+    p50, p99 = float(np.percentile(v, 50)), float(np.percentile(v, 99))
+    return [name, len(v), round(p50, 2), round(p99, 2), f"{p50 / BUDGET_MS:.2f}", f"{p99 / BUDGET_MS:.2f}"]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--video", type=Path, default=CLIP)
+    ap.add_argument("--checkpoint", type=Path)
+    ap.add_argument("--estimator", default="guided")
+    ap.add_argument("--crop", default="auto")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--backends", nargs="+", default=["torch", "onnxruntime"])
+    ap.add_argument("--json", type=Path)
+    args = ap.parse_args()
+    if not args.video.is_file():
+        print(f"error: {args.video}: no such video (the real clip is ../shared/data/endo.mp4)", file=sys.stderr)
+        return 1
+    torch.set_num_threads(args.threads)
+    frames, decode = _decode(args.video)
+    print(machine_header())
+    print(f"video {args.video.name}: {len(frames)} frames {frames[0].shape[1]}x{frames[0].shape[0]}; estimator "
+          f"{args.estimator}; torch threads {args.threads}; crop {args.crop}\n")
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        ck = args.checkpoint or _demo_predictor(Path(tmp))
+        for backend in args.backends:
+            predictor, meta = load_live_predictor(ck, backend=backend)
+            r = _run(frames, predictor, meta, args.estimator, args.crop)
+            r["decode"] = decode
+            out[backend] = r
+    header = ["component", "n", "p50 ms", "p99 ms", "p50 / 40 ms", "p99 / 40 ms"]
+    summary = {}
+    for backend, r in out.items():
+        rows = [_row("decode (1280x720)" if frames[0].shape[1] == 1280 else "decode", r["decode"])]
+        rows += [_row(k, v) for k, v in r["timings"].items()]
+        rows.append(_row("latency (decoded -> prediction)", r["latency"]))
+        fps = (r["frames"]) / (r["wall"] + sum(r["decode"]))
+        print(f"## backend {backend}: {len(r['latency'])} predictions, {fps:.1f} frames/s through the loop "
+              f"(decoding included; real time needs 25); the estimator's network ran for {r['network_pairs']} of "
+              f"{r['pairs']} pairs\n")
+        print(md_table(header, rows) + "\n")
+        lat = np.asarray(r["latency"]) * 1e3
+        summary[backend] = {"p50_ms": float(np.percentile(lat, 50)), "p99_ms": float(np.percentile(lat, 99)),
+                            "fps": fps, "predictor_p50_ms": float(np.median(r["timings"]["predictor"]) * 1e3)}
+    if len(summary) > 1 and "torch" in summary:
+        for b, s in summary.items():
+            if b != "torch":
+                print(f"{b} / torch: latency p50 {s['p50_ms'] / summary['torch']['p50_ms']:.2f}, p99 "
+                      f"{s['p99_ms'] / summary['torch']['p99_ms']:.2f}, predictor p50 "
+                      f"{s['predictor_p50_ms'] / summary['torch']['predictor_p50_ms']:.2f}")
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"peak memory (max RSS of this process, all {len(frames)} decoded frames held): {peak:.0f} MiB")
+    if args.json:
+        args.json.write_text(json.dumps({"summary": summary, "peak_rss_mib": peak}, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
