@@ -57,7 +57,7 @@ def test_push_gives_evaluate_predictions(pred_db, table, predictor_file):
                if v == "synth_002"}
     a = _assistant(predictor_file)
     live = {}
-    for i, img in enumerate(_frames(pred_db, "synth_002")):
+    for img in _frames(pred_db, "synth_002"):
         p = a.push(img)
         if p is not None:
             live[p.frame] = p.duv

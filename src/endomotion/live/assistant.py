@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 
@@ -153,7 +152,7 @@ class Prediction:
 
     def to_json(self) -> dict:
         """The JSONL record (schema in ``docs/live.md``)."""
-        r = lambda a, n=4: np.round(np.asarray(a, dtype=np.float64), n).tolist()  # noqa: E731
+        r = lambda a, n=4: np.round(np.asarray(a, dtype=np.float64), n).tolist()
         return {"frame": int(self.frame), "time": round(float(self.time), 6), "duv": r(self.duv),
                 "homography": r(self.homography, 8), "label": self.label,
                 "twist": {"v": r(self.twist.v, 6), "w": r(self.twist.w, 6)}, "servo": self.servo,
