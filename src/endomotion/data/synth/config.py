@@ -16,7 +16,7 @@ import numpy as np
 from ...config import from_dict, to_dict
 from ...errors import ConfigError
 
-__all__ = ["CAMERA_MODES", "CameraPolicy", "ToolMotion", "SynthConfig"]
+__all__ = ["CAMERA_MODES", "CUE_FIELDS", "FLAP_FIELDS", "CameraPolicy", "ToolMotion", "SynthConfig"]
 
 
 @dataclass
@@ -45,6 +45,9 @@ class CameraPolicy:
     initial_roll_deg: float = 3.0  # the start roll is drawn in +-this, degrees
     # perspective: relative scale change across the half-width when panned fully sideways (0 = similarity)
     tilt: float = 0.02
+    # anticipation cue: opacity in [0, 1] of a green ring drawn around the followed tip while the reaction clock
+    # runs (the frames before a re-centring starts); 0 = off, left out of to_dict() then (older sidecars match)
+    cue: float = 0.0
 
 
 @dataclass
@@ -68,6 +71,8 @@ class ToolMotion:
 
 
 FLAP_FIELDS = ("flap", "flap_px", "flap_deg", "flap_hz")
+CUE_FIELDS = ("cue",)
+"""Fields of :class:`CameraPolicy` left out of `SynthConfig.to_dict()` while ``cue == 0`` (as the flap fields)."""
 CAMERA_MODES = ("policy", "still")
 """Values of `SynthConfig.camera`: the simulated assistant moves the camera, or the camera never moves."""
 
@@ -132,6 +137,11 @@ class SynthConfig:
         lo, hi = self.policy.zoom_range
         if not 0.5 <= lo <= 1.0 <= hi <= 3.0:
             raise ConfigError(f"synth policy.zoom_range must contain 1 within [0.5, 3], got {self.policy.zoom_range}")
+        lo, hi = self.policy.reaction_delay
+        if not 0.0 <= lo <= hi:
+            raise ConfigError(f"synth policy.reaction_delay must be an increasing range >= 0, got {(lo, hi)}")
+        if not 0.0 <= self.policy.cue <= 1.0:
+            raise ConfigError(f"synth policy.cue must be in [0, 1] (the cue's opacity; 0 = off), got {self.policy.cue}")
 
     @property
     def n_frames(self) -> int:
@@ -140,12 +150,16 @@ class SynthConfig:
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (lists instead of tuples), ``from_dict(to_dict())`` round-trips.
 
-        Without a flap (``flap == 0``) the ``flap*`` fields are left out, so a flap-free video's sidecar is the
-        one written before the flap existed (and :func:`~.files.is_complete` still accepts it)."""
+        Without a flap (``flap == 0``) the ``flap*`` fields are left out, and without the anticipation cue
+        (``policy.cue == 0``) ``policy.cue`` is, so such a video's sidecar is the one written before these
+        options existed (and :func:`~.files.is_complete` still accepts it)."""
         d = to_dict(self)
         if not self.flap:
             for k in FLAP_FIELDS:
                 d.pop(k, None)
+        if not self.policy.cue:
+            for k in CUE_FIELDS:
+                d["policy"].pop(k, None)
         return d
 
     @classmethod

@@ -257,7 +257,15 @@ def _write_ground_truth(p: dict[str, Path], video_id: str, config: SynthConfig, 
             "config": config.to_dict(),
         }
     }
+    if config.policy.cue > 0:  # only then: cue-free sidecars stay those written before the cue existed
+        sidecar[SIDECAR_KEY]["cue_frames"] = _runs(traj.cue_on)
     atomic_write_json(p["sidecar"], sidecar)
+
+
+def _runs(on: np.ndarray) -> list[list[int]]:
+    """``[[start, stop], ...]``: the runs of true frames ``start .. stop - 1`` of a boolean ``(n,)`` array."""
+    d = np.diff(np.concatenate([[0], np.asarray(on, dtype=np.int8), [0]]))
+    return [[int(a), int(b)] for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1))]
 
 
 def video_seeds(seed: int, videos: int) -> list[int]:

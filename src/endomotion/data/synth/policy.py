@@ -77,6 +77,10 @@ class Trajectory:
             that moves like a tool when there are no instruments) in world / frame pixels.
         events: camera moves: dicts with kind ("recenter" or "zoom_in"), start/end frames, tool, trigger frame,
             offset (tip distance from the crop centre in half-diagonals at the start), zoom [z0, z1], roll_deg.
+        cue_on: ``(n,)`` bool: the camera assistant's reaction clock runs after frame ``i``'s decision
+            (:attr:`CameraAssistant.reacting`): the followed tip is off-centre and a re-centring will start
+            once the delay has run out (frames ``trigger .. start - 1`` of a "recenter" event, unless the tip
+            comes back first). The renderer draws the anticipation cue on these frames (``policy.cue > 0``).
     """
 
     size: tuple[int, int]
@@ -94,6 +98,7 @@ class Trajectory:
     tool_width: float
     focus_world: np.ndarray
     focus: np.ndarray
+    cue_on: np.ndarray
 
     @property
     def n_frames(self) -> int:
@@ -397,6 +402,12 @@ class CameraAssistant:
         """Centre x, y (world px), zoom, roll (radians)."""
         return (self.center[0], self.center[1], self.zoom, self.roll)
 
+    @property
+    def reacting(self) -> bool:
+        """Whether the reaction clock runs: the followed tip is off-centre and no move has started yet (after
+        :meth:`step`, a re-centring starts once the delay has run out; it is off on the frame a move starts)."""
+        return self.off_since is not None
+
     def advance(self, i: int) -> np.ndarray:
         """The camera ``(3, 3)`` at frame ``i``: the current move's pose (a finished move restarts the clocks)."""
         if self.move is not None:
@@ -537,6 +548,7 @@ def simulate(
     tips_w = np.zeros((n, n_tools, 2), dtype=np.float64)
     jaw = np.zeros((n, n_tools), dtype=np.float64)
     active = np.zeros(n, dtype=np.int64)
+    cue_on = np.zeros(n, dtype=bool)
     for i in range(n):
         camera[i] = scripted[i] if scripted is not None else assistant.advance(i)
         params[i] = assistant.params
@@ -544,13 +556,14 @@ def simulate(
         if scripted is None:
             k = int(active[i])
             assistant.step(i, tips_w[i, k], k, tools.tools[k].working_since(i))
+            cue_on[i] = assistant.reacting
     return _trajectory(config, scene, circle, box, camera, params, tips_w, jaw, active, assistant.events,
-                       tools, n_visible)
+                       tools, n_visible, cue_on)
 
 
 def _trajectory(config: SynthConfig, scene: Scene, circle: Circle, box: CropBox, camera: np.ndarray,
                 params: np.ndarray, tips_w: np.ndarray, jaw: np.ndarray, active: np.ndarray, events: list[dict],
-                tools: Instruments, n_visible: int) -> Trajectory:
+                tools: Instruments, n_visible: int, cue_on: np.ndarray) -> Trajectory:
     """The :class:`Trajectory`: tips in frame px, the invisible target dropped, events clipped to the video."""
     n = camera.shape[0]
     focus = tips_w[np.arange(n), active]
@@ -566,5 +579,5 @@ def _trajectory(config: SynthConfig, scene: Scene, circle: Circle, box: CropBox,
         params=params, tips_world=tips_w, tips=tips, entries_world=entries, jaw=jaw,
         active=active if n_visible else np.full(n, -1, dtype=np.int64), events=events,
         tool_width=config.tool_motion.width * config.size[1],
-        focus_world=focus, focus=_apply(np.linalg.inv(camera), focus[:, None])[:, 0],
+        focus_world=focus, focus=_apply(np.linalg.inv(camera), focus[:, None])[:, 0], cue_on=cue_on,
     )

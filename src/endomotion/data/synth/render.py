@@ -7,6 +7,8 @@ view, black border, flicker, noise), one :class:`_ToolPainter` per instrument (i
 and :class:`_Overlay` (burnt-in timestamp and grey box in the border). The world texture comes from
 :mod:`.texture` (the texture stream). With ``config.flap > 0`` a :class:`_Flap` (a piece of tissue sliding and
 turning over the background) draws from its own stream (``config._flap_stream``), so it changes nothing else.
+With ``config.policy.cue > 0`` a :class:`_Cue` (a green ring around the followed tip while the camera
+assistant's reaction clock runs, ``Trajectory.cue_on``) is painted over the tools; it draws nothing at random.
 """
 
 from __future__ import annotations
@@ -30,6 +32,9 @@ FLAP_VERTICES = 96  # vertices of the flap's outline
 FLAP_EDGE_PX = 1.5  # softness (gaussian sigma) of the flap's edge, px at 1280 width
 FLAP_SHADOW_PX = 5.0  # width of the flap's soft shadow on the background, px at 1280 width
 FLAP_SHADOW = 0.45  # darkening at the flap's edge by its shadow
+CUE_RADIUS = 0.03  # radius of the anticipation cue's ring (to the middle of its line), in frame widths
+CUE_WIDTH = 0.006  # line width of the ring, in frame widths (at least 2 px)
+CUE_COLOR = (40, 230, 70)  # RGB: a green no tissue, fat or instrument has
 
 
 class _Deformation:
@@ -272,6 +277,42 @@ class _Flap:
         img[y0:y1, x0:x1] = np.clip(out + 0.5, 0, 255).astype(np.uint8)
 
 
+class _Cue:
+    """The anticipation cue: while the reaction clock runs (``traj.cue_on[i]``), a ring of radius
+    :data:`CUE_RADIUS` frame widths around the followed point (the active tip; the invisible target of a tool-free
+    video) in :data:`CUE_COLOR`, anti-aliased, blended over the frame with opacity ``strength`` (1 = opaque).
+    Drawn in frame pixels (its size does not change with the zoom) before the optics, so it is blurred, vignetted
+    and noisy like the rest of the image. Only the ring's bounding square (plus a pixel) is touched."""
+
+    def __init__(self, config: SynthConfig, traj: Trajectory):
+        w = config.size[1]
+        self.strength = float(config.policy.cue)
+        self.radius = CUE_RADIUS * w
+        self.width = max(2, int(round(CUE_WIDTH * w)))  # px (OpenCV draws whole-pixel line widths)
+        self.half = int(math.ceil(self.radius + self.width)) + 2  # half side of the square it may touch
+        self.color = np.array(CUE_COLOR, dtype=np.float32)
+        self.on, self.where = traj.cue_on, traj.focus
+
+    def draw(self, img: np.ndarray, i: int) -> None:
+        """Draw frame ``i``'s cue into ``img`` (in place); nothing while the reaction clock is off."""
+        if not self.on[i]:
+            return
+        h, w = img.shape[:2]
+        cx, cy = (float(v) for v in self.where[i])
+        if not (math.isfinite(cx) and math.isfinite(cy)):
+            return
+        x0, y0 = max(int(math.floor(cx)) - self.half, 0), max(int(math.floor(cy)) - self.half, 0)
+        x1, y1 = min(int(math.floor(cx)) + self.half + 2, w), min(int(math.floor(cy)) + self.half + 2, h)
+        if x0 >= x1 or y0 >= y1:
+            return
+        mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        c = (int(round((cx - x0) * 16)), int(round((cy - y0) * 16)))
+        cv2.circle(mask, c, int(round(self.radius * 16)), 255, self.width, cv2.LINE_AA, shift=4)
+        a = mask.astype(np.float32)[..., None] * np.float32(self.strength / 255.0)
+        patch = img[y0:y1, x0:x1].astype(np.float32)
+        img[y0:y1, x0:x1] = np.clip(patch + a * (self.color - patch) + 0.5, 0, 255).astype(np.uint8)
+
+
 class _Overlay:
     """The burnt-in status overlay: a timestamp and a grey box, each in a frame corner fully outside the circle
     (left out where no corner is free). Always draws the start time; places the two only with ``overlay``."""
@@ -329,7 +370,8 @@ class _Overlay:
 
 
 class _Renderer:
-    """Renders frame ``i`` of a trajectory: world through the camera, deformation, tools, optics, overlay.
+    """Renders frame ``i`` of a trajectory: world through the camera, deformation, flap, tools, cue, optics,
+    overlay.
 
     Frames must be rendered in order ``0, 1, ...`` to reproduce a video (each frame draws its noise image).
     ``world`` is the world texture ``(H_w, W_w, 3)`` uint8.
@@ -354,6 +396,7 @@ class _Renderer:
         self.tools = [_ToolPainter(config, traj.tool_width, r_ren) for _ in range(traj.n_tools)]
         self.overlay = _Overlay(config, traj.circle, r_ren)
         self.flap = _Flap(config, traj, _flap_stream(seed)) if config.flap > 0 else None
+        self.cue = _Cue(config, traj) if config.policy.cue > 0 else None
 
     def _sample_map(self, T: np.ndarray) -> None:
         """``mx, my`` = world coordinates ``T @ (x, y, 1)`` of every pixel (float32, in place)."""
@@ -392,6 +435,8 @@ class _Renderer:
             order = sorted(range(traj.n_tools), key=lambda k: k == traj.active[i])
             for k in order:
                 self.tools[k].draw(img, Tinv, traj.entries_world[k], traj.tips_world[i, k], float(traj.jaw[i, k]))
+        if self.cue is not None:
+            self.cue.draw(img, i)
         img = self.optics.apply(img, i)
         self.overlay.draw(img, i)
         return img
