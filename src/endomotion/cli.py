@@ -101,13 +101,31 @@ _positive_float = _checked(float, lambda v: v > 0, "a positive number")
 
 # -- commands -----------------------------------------------------------------------------------------
 
+def _synth_config(args):
+    """The :class:`SynthConfig` of ``synth``'s options, ``--policy-set`` and ``--tools-set`` (``KEY=VALUE`` items,
+    values parsed as YAML, as ``train --set``) setting fields of its ``policy`` and ``tool_motion``."""
+    from .config import load_config, parse_overrides
+    from .data.synth import SynthConfig
+    from .errors import ConfigError
+
+    fields = {"size": list(args.size), "fps": args.fps, "seconds": args.seconds, "step": args.step,
+              "camera": args.camera, "overlay": not args.no_overlay, "texture": [str(p) for p in args.texture or []],
+              "flap": args.flap, "flap_px": args.flap_px}
+    for flag, group, items in (("--policy-set", "policy", args.policy_set),
+                               ("--tools-set", "tool_motion", args.tools_set)):
+        if items:
+            try:
+                fields[group] = parse_overrides(items)
+            except ConfigError as e:
+                raise ConfigError(f"{flag} {e}") from None
+    return load_config(SynthConfig, None, fields, where="synth")
+
+
 def cmd_synth(args) -> int:
-    from .data.synth import SynthConfig, synthesize
+    from .data.synth import synthesize
     from .utils.progress import RichProgress
 
-    cfg = SynthConfig(size=args.size, fps=args.fps, seconds=args.seconds, step=args.step, camera=args.camera,
-                      overlay=not args.no_overlay, texture=list(args.texture or []), flap=args.flap,
-                      flap_px=args.flap_px)
+    cfg = _synth_config(args)
     with RichProgress() as progress:
         vids = synthesize(args.out, videos=args.videos, seconds=args.seconds, seed=args.seed, config=cfg,
                           prefix=args.prefix, progress=progress)
@@ -444,6 +462,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="area (fraction of the crop region) of one independently moving tissue flap; 0 = none")
     s.add_argument("--flap-px", type=_positive_float, default=60.0,
                    help="peak flap displacement over the background, px at 1280 width")
+    s.add_argument("--policy-set", nargs="+", metavar="KEY=VALUE",
+                   help="camera-assistant options (CameraPolicy), values as YAML, e.g. reaction_delay=[0.1,0.2] "
+                        "zoom_in_prob=0 cue=1")
+    s.add_argument("--tools-set", nargs="+", metavar="KEY=VALUE",
+                   help="instrument options (ToolMotion), values as YAML, e.g. far_prob=0.9 work_duration=[1,2]")
     s.add_argument("--prefix", default="synth", help="video id prefix")
     s.set_defaults(func=cmd_synth)
 

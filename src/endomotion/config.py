@@ -189,18 +189,19 @@ def _check_keys(cls: type, d: Mapping, prefix: str = "") -> None:
 
 
 def load_config(cls: type[T], preset: str | None = None, overrides: Sequence[str] | Mapping | None = None, *,
-                namespace: str | None = None) -> T:
+                namespace: str | None = None, where: str | None = None) -> T:
     """The dataclass ``cls`` from its defaults <- ``preset`` (with its ``_base_`` chain) <- ``overrides``.
 
     ``overrides``: ``name=value`` strings (``--set``; dotted names reach into groups such as ``geometric``)
     or a mapping (dotted keys allowed). ``namespace``: where preset names are looked up (default: the one of
-    ``cls`` in :data:`NAMESPACES`). Raises :class:`ConfigError` naming the offending (dotted) key.
+    ``cls`` in :data:`NAMESPACES`). ``where``: the name a wrong value's message starts with (default: the class
+    name, as in :func:`from_dict`). Raises :class:`ConfigError` naming the offending (dotted) key.
     """
     namespace = namespace or NAMESPACES.get(f"{cls.__module__}.{cls.__qualname__}")
     user = load_preset(preset, namespace=namespace) if preset else {}
     user = deep_merge(user, parse_overrides(overrides or []))
     _check_keys(cls, user)
-    return from_dict(cls, deep_merge(to_dict(cls()), user))
+    return from_dict(cls, deep_merge(to_dict(cls()), user), where=where)
 
 
 def _coerce(tp: Any, value: Any, where: str) -> Any:
