@@ -1,6 +1,7 @@
 """`evaluate` through its real path: baselines and subsets on hand-made tables with known answers, oracle and zero
 predictors, σ from the target's training split, the per-sequence file, bad input."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -138,6 +139,21 @@ class TestPredictors:
         ev = evaluate(pred_db, [ck], motion=pred_db / "truth.parquet",
                       config=_cfg(split="train", target="truth", batch_size=5, checkpoint_names=["o0"]))
         torch.testing.assert_close(ev.predictions["o0"], ev.predictions["taylor_o0"], atol=1e-3, rtol=1e-4)
+
+    def test_reuse_takes_the_predictions_of_an_earlier_evaluation(self, pred_db, ckpt):
+        """Another target, the same recall inputs: the model is not run again (its predictions are looked up)."""
+        half = read_motion_table(pred_db / "truth.parquet")
+        first = evaluate(pred_db, [ckpt], motion=half, config=_cfg(split="train", target="truth", checkpoint_names=["m"]))
+        marked = dataclasses.replace(first, predictions={**first.predictions, "m": first.predictions["m"] + 1000.0})
+        again = evaluate(pred_db, [ckpt], motion=half, config=_cfg(split="train", checkpoint_names=["m"]), reuse=marked)
+        row = {(v, f): i for i, (v, f) in enumerate(zip(first.per_sequence["video"], first.per_sequence["frame"]))}
+        idx = [row[(v, f)] for v, f in zip(again.per_sequence["video"], again.per_sequence["frame"])]
+        torch.testing.assert_close(again.predictions["m"], marked.predictions["m"][idx])
+        fresh = evaluate(pred_db, [ckpt], motion=half, config=_cfg(split="train", checkpoint_names=["m"]))
+        torch.testing.assert_close(fresh.predictions["m"], first.predictions["m"][idx])  # what it stands for
+        other = evaluate(pred_db, [ckpt], motion=half, config=_cfg(split="train", checkpoint_names=["other"]),
+                         reuse=marked)  # another name: run
+        torch.testing.assert_close(other.predictions["other"], fresh.predictions["m"])
 
     def test_inputs_from_the_estimator(self, pred_db):
         """target=truth: the baselines extrapolate the --motion table (as deployed), scored against the truth."""

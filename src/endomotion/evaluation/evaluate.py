@@ -152,9 +152,23 @@ def _table_predictions(name: str, table: MotionTable, index: SequenceIndex) -> t
     return torch.from_numpy(np.nan_to_num(duv))
 
 
+def _reused_predictions(reuse: EvaluationResult | None, name: str, keys: list[tuple[str, int]],
+                        inputs: str) -> torch.Tensor | None:
+    """``name``'s predictions for the sequences ``keys`` ``(video, last recall frame)`` from an earlier evaluation
+    with the same recall inputs, or None when it lacks any of them."""
+    if reuse is None or name not in reuse.predictions or reuse.results.get("inputs") != inputs:
+        return None
+    per = reuse.per_sequence
+    row = {(str(v), int(f)): i for i, (v, f) in enumerate(zip(per["video"], per["frame"]))}
+    idx = [row.get(k) for k in keys]
+    if any(i is None for i in idx):
+        return None
+    return reuse.predictions[name][torch.as_tensor(idx, dtype=torch.long)]
+
+
 def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str | Path | MotionTable,
              config: EvaluateConfig | None = None, tables: dict[str, str | Path | MotionTable] | None = None,
-             motion_name: str | None = None, progress=None) -> EvaluationResult:
+             motion_name: str | None = None, progress=None, reuse: EvaluationResult | None = None) -> EvaluationResult:
     """Per-sequence MPD of each predictor and baseline, and the summary (:func:`~.summary.summarize`).
 
     Args:
@@ -163,6 +177,9 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
             (default: its file name).
         tables: further methods given as motion tables (name -> table): the prediction for a sequence is the table's
             motion from its last recall frame at step ``dn`` (e.g. an external method's output, or an oracle).
+        reuse: an earlier evaluation of the same checkpoints on the same DB with the same recall inputs (another
+            target, say): a model's predictions are taken from it when it has every scored sequence (matched by
+            video and last recall frame, under the same name), instead of running the model again.
 
     Returns:
         An :class:`EvaluationResult` over the scored sequences (target and needed recall motions valid).
@@ -227,7 +244,13 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
         predictions[name] = pred.float()
         model_names.append(name)
 
+    keys = list(zip(index.video.astype(str).tolist(), spec.last_recall(index.start).astype(int).tolist()))
     for j, (model, meta) in enumerate(models):
+        name = names[j] if j < len(names) else meta["backbone"]
+        earlier = _reused_predictions(reuse, name, keys, inputs)
+        if earlier is not None:
+            add(name, earlier)
+            continue
         size = tuple(meta.get("input_size", WORK_SIZE))
         ds = SequenceDataset(db_root, index, np.zeros(len(index), bool), input_size=size)
         preds = []
@@ -238,7 +261,7 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
                 h = recall_t[done : done + len(x)]
                 done += len(x)
                 preds.append(predict(model, x, h, size).float().cpu())
-        add(names[j] if j < len(names) else meta["backbone"], torch.cat(preds))
+        add(name, torch.cat(preds))
     for name, t in (tables or {}).items():
         t = t if isinstance(t, MotionTable) else read_motion_table(t)
         add(name, _table_predictions(name, t, index))

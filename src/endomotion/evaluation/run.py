@@ -79,7 +79,7 @@ def run_evaluation(db_root: str | Path, checkpoints: list[str | Path], *, motion
     manifest.add(_write_config(out / "config.yaml", cfg, checkpoints, name, tables))
     if also_vs_estimator and cfg.target == "truth":
         paper = evaluate(db_root, checkpoints, motion=table, motion_name=name, tables=tables,
-                         config=dataclasses.replace(cfg, target="estimator"))
+                         config=dataclasses.replace(cfg, target="estimator"), reuse=ev)
         manifest.add(*write_outputs(out / "vs_estimator", paper).values())
         run.further["vs_estimator"] = paper
     if (db_root / "labels.parquet").is_file():
