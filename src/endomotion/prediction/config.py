@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 from ..data.augment import GeometricConfig, PhotometricConfig
 from ..errors import ConfigError
+from .initialise import INITS
 
 __all__ = ["PredictorTrainConfig", "TARGETS"]
 
@@ -24,6 +25,11 @@ class PredictorTrainConfig:
     history: bool = False
     # with history: predict a correction to the Taylor O(residual) extrapolation of the history (ours; null: off)
     residual: int | None = None
+    # how the ResNet starts (docs/prediction.md#initialisation-init): scratch | imagenet (torchvision's ImageNet
+    # weights, from its cache or init_weights; never downloaded) | estimator (a deep estimator's network, init_weights
+    # or the shipped one; the backbone must match: images only, it starts at the last recall pair's motion)
+    init: str = "scratch"
+    init_weights: str | None = None            # imagenet: a torchvision ResNet state dict; estimator: its checkpoint
     # sequences
     recall: int = 14                           # N recall frames
     preview: int = 1                           # M preview frames (M > 1: cumulative multi-step targets)
@@ -77,6 +83,11 @@ class PredictorTrainConfig:
     def __post_init__(self):
         if self.targets not in TARGETS:
             raise ConfigError(f"targets must be one of {', '.join(TARGETS)}, got {self.targets!r}")
+        if self.init not in INITS:
+            raise ConfigError(f"init must be one of {', '.join(INITS)}, got {self.init!r}")
+        if self.init == "scratch" and self.init_weights is not None:
+            raise ConfigError("init_weights is set but init is scratch: nothing would read it "
+                              "(use init: imagenet or init: estimator, or init_weights: null)")
         if self.sampler not in ("anchors", "weighted", "uniform"):
             raise ConfigError(f"sampler must be anchors, weighted or uniform, got {self.sampler!r}")
         if self.recall < 4:

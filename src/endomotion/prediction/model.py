@@ -3,12 +3,15 @@ optionally conditioned on the recall frames' own motions (``history=True``, beyo
 
 from __future__ import annotations
 
+import os
+
 import torch
 from torch import Tensor, nn
 
 from .. import WORK_SIZE
 from ..geometry import rescale_duv
 from ..models.resnet import BACKBONES, FEATURES, imagenet_statistics, init_regression_head, resnet_backbone
+from .initialise import INITS, initialise
 from .taylor import taylor
 
 __all__ = ["MotionPredictor", "BACKBONES", "motion_predictor", "predict"]
@@ -36,19 +39,41 @@ class MotionPredictor(nn.Module):
     extrapolation of the history, and the output is that extrapolation plus the correction. With the head's
     last layer initialised near zero, training starts at the baseline it must beat instead of at "no motion".
 
+    How the ResNet starts (``init``, :mod:`~endomotion.prediction.initialise`):
+
+    - ``scratch`` (default): torchvision's initialisation, a Kaiming-normal first convolution and a last layer
+      near zero (predictions start near "no motion"); nothing is read.
+    - ``imagenet``: torchvision's ImageNet weights (the paper's start) for every backbone layer, from
+      torchvision's cache or ``init_weights`` (a torchvision ResNet state dict); the first convolution is the
+      ImageNet kernel ``(64, 3, 7, 7)`` tiled over the ``N`` frames and divided by ``N``; the last layer (or the
+      history head) keeps the regression initialisation. Never downloads: not cached is a one-line error.
+    - ``estimator``: a deep estimator's ResNet (``init_weights``, default the shipped checkpoint; its backbone
+      must be ``backbone``) for every backbone layer; its first convolution ``(64, 6, 7, 7)`` goes on the last
+      recall pair (frames ``N - 2``, ``N - 1``), zeros on the other frames. Without ``history`` its last layer is
+      copied too (output block ``m`` gets ``m + 1`` times it): at initialisation, with ``M = 1``, the predictor
+      answers exactly the estimator's motion of the last recall pair (Taylor O(0), "repeat last") at the
+      estimator's input size. At another input size it starts at that pair's motion as the estimator measures
+      it at this size (not rescaled): a good start anyway. With ``history`` the image features so initialised
+      go to the history head, which keeps its own initialisation.
+
     Args:
-        backbone: ``resnet18`` | ``resnet34`` | ``resnet50`` (``weights=None``: no downloads; the paper started
-            from ImageNet weights, which cannot be fetched here).
+        backbone: ``resnet18`` | ``resnet34`` | ``resnet50``.
         recall: N. preview: M. history: condition on the recall motions.
         residual: ``None``, or the Taylor order (0, 1, 2) whose extrapolation of the history the output corrects.
         fc_init_std: standard deviation of the last layer's weights (bias zero): predictions start near 0.
+        init: ``scratch`` | ``imagenet`` | ``estimator`` (above). init_weights: the file ``init`` reads
+            (``None``: torchvision's cache, or the shipped estimator). What was read is in ``init_source``
+            (``{"init", "init_weights": file name, "init_sha256"}``, for the checkpoint's metadata).
 
     Raises:
-        ValueError: unknown ``backbone``.
+        ValueError: unknown ``backbone`` or ``init``.
+        ConfigError: ``init_weights`` with ``scratch``; an estimator of another backbone.
+        CheckpointError: the weights to start from are missing (ImageNet: not cached), unreadable or do not fit.
     """
 
     def __init__(self, backbone: str = "resnet34", recall: int = 14, preview: int = 1, *, history: bool = False,
-                 residual: int | None = None, fc_init_std: float = 1e-3):
+                 residual: int | None = None, fc_init_std: float = 1e-3, init: str = "scratch",
+                 init_weights: str | os.PathLike | None = None):
         super().__init__()
         self.backbone_name, self.recall, self.preview = backbone, int(recall), int(preview)
         self.history = bool(history)
@@ -57,6 +82,8 @@ class MotionPredictor(nn.Module):
             raise ValueError(f"residual must be None or a Taylor order 0, 1, 2 (with history and enough recall "
                              f"motions), got {residual!r} with history={self.history}")
         self.residual = None if residual is None else int(residual)
+        if init not in INITS:
+            raise ValueError(f"init must be one of {', '.join(INITS)}, got {init!r}")
         # with history the ResNet returns its pooled features and the head below is the last layer
         self.net = resnet_backbone(backbone, 3 * self.recall, None if self.history else 8 * self.preview,
                                    fc_init_std=fc_init_std)
@@ -69,6 +96,7 @@ class MotionPredictor(nn.Module):
         mean, std = imagenet_statistics(self.recall)
         self.register_buffer("mean", mean, persistent=False)
         self.register_buffer("std", std, persistent=False)
+        self.init_source = initialise(self, init, init_weights)
 
     def forward(self, clip: Tensor, history: Tensor | None = None) -> Tensor:
         if clip.ndim != 5 or clip.shape[1] != self.recall or clip.shape[2] != 3:
@@ -107,6 +135,8 @@ def predict(model: MotionPredictor, recall: Tensor, history: Tensor | None = Non
 
 
 def motion_predictor(backbone: str = "resnet34", recall: int = 14, preview: int = 1, *,
-                     history: bool = False, residual: int | None = None) -> MotionPredictor:
+                     history: bool = False, residual: int | None = None, init: str = "scratch",
+                     init_weights: str | os.PathLike | None = None) -> MotionPredictor:
     """Builder, as torchvision's ``resnet34()``."""
-    return MotionPredictor(backbone, recall, preview, history=history, residual=residual)
+    return MotionPredictor(backbone, recall, preview, history=history, residual=residual, init=init,
+                           init_weights=init_weights)

@@ -42,7 +42,7 @@ class PredictionModule(L.LightningModule):
         super().__init__()
         self.cfg = cfg
         self.model = MotionPredictor(cfg.backbone, cfg.recall, cfg.preview, history=cfg.history,
-                                     residual=cfg.residual)
+                                     residual=cfg.residual, init=cfg.init, init_weights=cfg.init_weights)
         if cfg.targets == "online" and estimator is None:
             raise ValueError("targets='online' needs an estimator")
         self._estimator = [estimator]  # a list: not a submodule, so it stays out of the checkpoint

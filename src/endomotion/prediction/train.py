@@ -144,6 +144,7 @@ def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: Pr
                 "trained_on": str(Path(db).resolve().name), "targets": cfg.targets, "estimator": cfg.estimator,
                 "command": command or " ".join(sys.argv),
                 "best": {"monitor": monitor, "value": float(best.best_model_score or float("nan"))},
-                "epochs": int(state["epoch"]) + 1}
+                "epochs": int(state["epoch"]) + 1,
+                **module.model.init_source}  # init, init_weights (the file's name), init_sha256
         save_predictor(out / "predictor.pt", module.model, meta)
     return out
