@@ -29,7 +29,8 @@ NAMESPACE = {PredictorTrainConfig: "predictor", EstimatorTrainConfig: "estimator
 # (session 7, docs/estimator.md); the demo's predictor corrects Taylor O(1) of its history (docs/prediction.md)
 CHANGED = {"cholec80": {"estimator": "guided"},
            "demo": {"residual": 1, "photometric": {"hue": 0.0, "fog_p": 0.0}}}
-NEW_PRESETS = {"estimator/real"}  # presets that did not exist then (fine-tuning on real textures)
+# presets that did not exist then: fine-tuning on real textures; the images-only predictor started from the estimator
+NEW_PRESETS = {"estimator/real", "predictor/images_estimator"}
 
 
 def test_namespaces_name_their_schemas():
