@@ -91,7 +91,13 @@ def stacked_conv1(weight: Tensor, frames: int) -> Tensor:
     (time-major, as the predictor stacks them) and divided by ``frames``, ``(C, 3 * frames, k, k)``.
 
     Each frame gets the same RGB filter at ``1 / N`` of its weight, so a clip of ``N`` equal frames gives exactly
-    ImageNet's first-layer response to that frame (the usual inflation of 2D weights to stacked frames)."""
+    ImageNet's first-layer response to that frame (the usual inflation of 2D weights to stacked frames).
+
+    Example:
+        >>> w = stacked_conv1(torch.ones(64, 3, 7, 7), 4)
+        >>> tuple(w.shape), w[0, 11, 0, 0].item()
+        ((64, 12, 7, 7), 0.25)
+    """
     return weight.repeat(1, int(frames), 1, 1) / int(frames)
 
 
@@ -99,7 +105,13 @@ def pair_conv1(weight: Tensor, frames: int) -> Tensor:
     """The estimator's first convolution ``(C, 6, k, k)`` (``[img_t | img_tn]``) for ``frames`` stacked frames:
     ``img_t``'s half on frame ``frames - 2``, ``img_tn``'s on frame ``frames - 1``, zeros on the other frames'
     channels; ``(C, 3 * frames, k, k)``. The convolution then computes the estimator's first layer on the last
-    pair, whatever the other frames hold."""
+    pair, whatever the other frames hold.
+
+    Example:
+        >>> w = pair_conv1(torch.ones(64, 6, 7, 7), 4)
+        >>> tuple(w.shape), w[:, :6].abs().sum().item(), w[:, 6:].min().item()
+        ((64, 12, 7, 7), 0.0, 1.0)
+    """
     out = weight.new_zeros(weight.shape[0], 3 * int(frames), *weight.shape[2:])
     out[:, -6:] = weight
     return out
