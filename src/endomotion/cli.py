@@ -519,7 +519,8 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("train", help="train the camera-motion predictor (imitation learning)", formatter_class=fmt)
     s.add_argument("db", type=Path)
     s.add_argument("--motion", type=Path, required=True, help="offline motion table of the DB (estimate, step = dn)")
-    s.add_argument("--preset", default="cholec80", help="cholec80, heichole, autolaparo, demo, or a YAML file")
+    s.add_argument("--preset", default="cholec80",
+                   help="cholec80, heichole, autolaparo, demo, images_estimator, or a YAML file")
     s.add_argument("--set", nargs="+", metavar="KEY=VALUE",
                    help="override options, e.g. backbone=resnet18 epochs=5 geometric.hflip=0")
     s.add_argument("--out", type=Path, help="run folder (default: runs/predictor)")
