@@ -405,7 +405,15 @@ def _synth(out: Path, cfg: DemoConfig, seed: int, state: _State, progress) -> No
     _say(f"[1/7] {what}")
     if not partial:  # synthesize resumes complete videos of the same config and seed
         _remove(out / "videos")
+    from .data.synth.files import _progress_fn, render_parallel
+    from .utils.machine import usable_cores
+
     scfg = SynthConfig(size=cfg.size, fps=cfg.fps, seconds=cfg.seconds)
+    groups = [(split, seed * 100 + k, count) for k, (split, count) in
+              enumerate((("train", cfg.train_videos), ("val", cfg.val_videos), ("test", cfg.test_videos)))]
+    # all splits' videos in one pool of worker processes (one per core); the per-split calls below find them done
+    render_parallel(out / "videos", groups, scfg, workers=usable_cores(),
+                    progress=_progress_fn(progress, scfg.n_frames * n, "synthesize"))
     splits: dict[str, str] = {}
     for k, (split, count) in enumerate((("train", cfg.train_videos), ("val", cfg.val_videos),
                                         ("test", cfg.test_videos))):

@@ -85,6 +85,10 @@ def test_prediction_record(pred_db, predictor_file):
     for p in preds:
         if p.label == "static":
             assert p.twist.is_zero() and p.servo == "static"
+    # the watchdog: the last prediction's twist while it is fresh, zero once it is older than timeout_s
+    now = a.clock()
+    assert np.array_equal(a.command(now).vector, preds[-1].twist.vector)
+    assert a.command(now + a.config.servo.timeout_s + 0.1).is_zero() and a.controller.reason == "timeout"
 
 
 def test_every_changes_the_cadence(pred_db, predictor_file):

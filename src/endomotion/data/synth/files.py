@@ -274,6 +274,37 @@ def video_seeds(seed: int, videos: int) -> list[int]:
     return [int(k.generate_state(1, np.uint64)[0] >> np.uint64(1)) for k in kids]
 
 
+def render_parallel(out_dir: str | os.PathLike, groups: list[tuple[str, int, int]], config: SynthConfig, *,
+                    workers: int, progress: Callable[[int], None] | None = None) -> list[str]:
+    """Render the missing videos of several :func:`synthesize` calls at once, ``workers`` at a time in worker
+    processes (spawned: no fork of a process that holds threads). ``groups``: ``(prefix, seed, videos)`` as
+    :func:`synthesize` takes them, with ``config.seconds`` already set. The videos are bit-identical to those
+    rendered one by one (each depends on its config and seed only); :func:`synthesize` then finds them complete.
+    ``progress(done_frames)`` advances per finished video. Returns the ids rendered. (Spawned workers import the
+    caller's main module: a script that calls this needs the ``if __name__ == "__main__":`` guard.)
+    """
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    import multiprocessing as mp
+
+    out = Path(out_dir)
+    todo = [(f"{prefix}_{k:03d}", s) for prefix, seed, videos in groups
+            for k, s in enumerate(video_seeds(seed, videos)) if not is_complete(out, f"{prefix}_{k:03d}", config, s)]
+    if not todo:
+        return []
+    if workers <= 1 or len(todo) == 1:
+        for vid, s in todo:
+            synthesize_video(out, vid, config, s)
+        return [vid for vid, _ in todo]
+    done = 0
+    with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=mp.get_context("spawn")) as pool:
+        for f in as_completed([pool.submit(synthesize_video, out, vid, config, s) for vid, s in todo]):
+            f.result()  # a worker's error surfaces here, as in the serial path
+            done += 1
+            if progress is not None:
+                progress(done * config.n_frames)
+    return [vid for vid, _ in todo]
+
+
 def synthesize(
     out_dir: str | os.PathLike,
     *,
@@ -283,6 +314,7 @@ def synthesize(
     config: SynthConfig | None = None,
     prefix: str = "synth",
     progress: Any = None,
+    workers: int = 1,
 ) -> list[SynthVideo]:
     """Render ``videos`` synthetic videos ``{prefix}_{k:03d}`` of ``seconds`` each into ``out_dir`` (resumable).
 
@@ -293,6 +325,8 @@ def synthesize(
         config: defaults to :class:`SynthConfig()`; ``seconds`` overrides ``config.seconds``.
         progress: optional ``callable(done_frames, total_frames)`` over all videos, an
             ``endomotion.utils.progress.Progress`` (one task) or a rich ``Progress``.
+        workers: render this many videos at once in worker processes (1: in this process). The videos are the
+            same either way (each depends on its own seed only); with workers, progress advances per video.
     """
     if videos < 0:
         raise ConfigError(f"videos must be >= 0, got {videos}")
@@ -302,13 +336,18 @@ def synthesize(
     n = config.n_frames
     tick = _progress_fn(progress, n * videos, f"synthesize {prefix}")
     results: list[SynthVideo] = []
+    rendered = set(render_parallel(out, [(prefix, seed, videos)], config, workers=workers, progress=tick)
+                   if workers > 1 else ())
+    if rendered:
+        tick = None  # advanced per video already
     for k, s in enumerate(seeds):
         vid = f"{prefix}_{k:03d}"
         if is_complete(out, vid, config, s):
             p = _paths(out, vid)
             traj = simulate(config, s)
             results.append(SynthVideo(vid, p["video"], p["motion"], p["sidecar"],
-                                      p["camera"] if config.store_camera else None, s, config, traj, skipped=True))
+                                      p["camera"] if config.store_camera else None, s, config, traj,
+                                      skipped=vid not in rendered))
         else:
             sub = None if tick is None else (lambda done, total, base=k * n: tick(base + done))
             results.append(synthesize_video(out, vid, config, s, progress=sub))
