@@ -283,8 +283,8 @@ def render_parallel(out_dir: str | os.PathLike, groups: list[tuple[str, int, int
     ``progress(done_frames)`` advances per finished video. Returns the ids rendered. (Spawned workers import the
     caller's main module: a script that calls this needs the ``if __name__ == "__main__":`` guard.)
     """
-    from concurrent.futures import ProcessPoolExecutor, as_completed
     import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
 
     out = Path(out_dir)
     todo = [(f"{prefix}_{k:03d}", s) for prefix, seed, videos in groups
