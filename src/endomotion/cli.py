@@ -636,8 +636,9 @@ def build_parser() -> argparse.ArgumentParser:
                                   "ROS 1/2 bag (with --topic)")
     s.add_argument("--checkpoint", required=True, help="predictor.pt of `train` (or an .onnx of `export` with "
                                                        "--backend onnxruntime)")
-    _add_choice(s, "--estimator", default="guided", choices=_Choices(".estimation.registry", "ESTIMATORS"),
-                help="motion estimator of the recall frames (the one the predictor was trained with)")
+    _add_choice(s, "--estimator", default="guided_fast", choices=_Choices(".estimation.registry", "ESTIMATORS"),
+                help="motion estimator of the recall frames (guided_fast: guided with 150 corners and no network "
+                     "pass, bounded time per pair)")
     s.add_argument("--weights", help="the estimator's network weights (default: the shipped ones)")
     s.add_argument("--crop", default="auto", choices=["auto", "circle", "none"],
                    help="auto: the circular field of view if found, else the whole frame")
@@ -662,7 +663,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--max-v", type=_positive_float, default=0.02, help="saturation of |v| (m/s)")
     s.add_argument("--max-w", type=_positive_float, default=0.3, help="saturation of |w| (rad/s)")
     s.add_argument("--view-angle", type=float, default=0.0, help="the scope's viewing angle (degrees, 0 or 30)")
-    s.add_argument("--threads", type=_positive_int, help="torch threads (default: all usable cores)")
+    s.add_argument("--threads", type=_positive_int,
+                   help="torch threads (default: 1 beside the estimator with the torch backend, else all cores)")
     s.add_argument("--stall-timeout", type=_positive_float, default=5.0,
                    help="seconds without a frame after which a live stream counts as ended")
     s.add_argument("--max-frames", type=_positive_int, help="stop after this many frames")

@@ -106,6 +106,21 @@ def test_featureless_pairs_get_the_network_answer_and_its_error():
     assert e.last_source == ["prior", "prior"] and all(e.last_network)
 
 
+def test_never_runs_the_network(real_pairs):
+    """network="never" (guided_fast): the same sub-pixel answers on real frames, a featureless pair gets the phase
+    correlation's translation (no motion here), and the prior is never called."""
+    a, b, duv = real_pairs
+    prior = FixedPrior(torch.full((4, 2), 3.0))
+    e = GuidedEstimator(prior, network="never", max_corners=150, window=15)
+    assert float(mean_pairwise_distance(e.estimate(a, b).duv, duv).max()) < 0.3
+    flat = torch.full((2, 3, *SIZE), 0.5)
+    out = e.estimate(flat, flat.clone())
+    assert out.valid.all() and float(out.duv.abs().max()) < 1e-6 and torch.allclose(out.err_px, torch.full((2,), 2.5))
+    assert prior.calls == 0 and e.last_source == ["prior", "prior"] and not any(e.last_network)
+    fast = make_estimator("guided_fast")
+    assert fast.name == "guided_fast" and fast.network == "never" and fast.max_corners == 150
+
+
 def test_a_network_failure_stays_invalid():
     a = torch.full((1, 3, *SIZE), 0.5)
     out = GuidedEstimator(FixedPrior(torch.full((4, 2), float("nan")))).estimate(a, a.clone())

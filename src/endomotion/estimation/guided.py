@@ -45,8 +45,10 @@ from .features import content_mask
 
 __all__ = ["GuidedEstimator", "corner_error", "gray_uint8", "translation_prior", "SOURCES", "NETWORK_MODES"]
 
-NETWORK_MODES = ("auto", "always")
-"""``GuidedEstimator(network=...)``: the network only for pairs the tracks leave ambiguous, or on every pair."""
+NETWORK_MODES = ("auto", "always", "never")
+"""``GuidedEstimator(network=...)``: the network only for pairs the tracks leave ambiguous, on every pair, or never
+(an ambiguous pair takes the best candidate of the tracks whatever its area, a pair without one the phase
+correlation's translation: a bounded cost per pair, for live use)."""
 _GRAY_WEIGHTS = (0.299, 0.587, 0.114)
 
 SOURCES = ("tracks", "second", "prior")
@@ -318,11 +320,17 @@ class GuidedEstimator:
         found["shift"] = H[:2, 2].copy()
         return p0, found
 
+    def _translation_answer(self, ga: np.ndarray, gb: np.ndarray) -> tuple[Tensor, float, str, int]:
+        """``network="never"`` without a candidate: the phase correlation's translation, with ``prior_err_px``."""
+        size = (int(ga.shape[0]), int(ga.shape[1]))
+        duv = homography_to_duv(torch.from_numpy(translation_prior(ga, gb)), size).to(torch.float32)
+        return duv, self.prior_err_px, "prior", 0
+
     def _without_network(self, ga: np.ndarray, gb: np.ndarray, p0: np.ndarray | None,
-                         first: dict | None) -> tuple[list[dict], dict | None]:
+                         first: dict | None, any_area: bool = False) -> tuple[list[dict], dict | None]:
         """An ambiguous pair, before the network: the phase-correlation candidates plus those tracked from no
         motion (where the correlation moved), and the choice among them if its inliers span at least
-        ``network_area`` of the view (else None: the network is needed)."""
+        ``network_area`` of the view (else None: the network is needed; ``any_area``: whatever they span)."""
         if p0 is None or len(p0) < self.min_tracks or first is None:
             return [], None
         cands = list(first["cands"])
@@ -330,7 +338,7 @@ class GuidedEstimator:
             # the phase correlation may have followed a large moving object: also track from no motion
             cands += self._candidates(ga, gb, p0, np.eye(3))["cands"]
         c = self.choose(cands)
-        return cands, (c if c is not None and c["area"] >= self.network_area else None)
+        return cands, (c if c is not None and (any_area or c["area"] >= self.network_area) else None)
 
     def _with_network(self, ga: np.ndarray, gb: np.ndarray, p0: np.ndarray | None, cands: list[dict],
                       duv_net: Tensor) -> tuple[Tensor, float, str, int]:
@@ -376,6 +384,11 @@ class GuidedEstimator:
                 answers[b] = _answer(c)
         cands: dict[int, list] = {b: [] for b in ambiguous}
         need = ambiguous
+        if ambiguous and self.network == "never":
+            second = self._map(lambda b: self._without_network(ga[b], gb[b], *firsts[b], any_area=True), ambiguous)
+            for b, (_, c) in zip(ambiguous, second):
+                answers[b] = _answer(c) if c is not None else self._translation_answer(ga[b], gb[b])
+            ambiguous, need = [], []
         if ambiguous and self.network == "auto":
             second = self._map(lambda b: self._without_network(ga[b], gb[b], *firsts[b]), ambiguous)
             need = []

@@ -15,10 +15,13 @@ from .base import Estimator
 __all__ = ["ESTIMATORS", "DEFAULT_ESTIMATOR", "DEEP_ESTIMATORS", "EstimatorSet", "build_estimators", "make_estimator",
            "default_estimator_path", "shipped_weights_hash"]
 
-ESTIMATORS = ("guided", "deep", "sift", "magsac", "orb", "loftr")
+ESTIMATORS = ("guided", "guided_fast", "deep", "sift", "magsac", "orb", "loftr")
 DEFAULT_ESTIMATOR = "guided"
+GUIDED_FAST = {"max_corners": 150, "window": 15, "network": "never"}
+"""``guided_fast``: the guided estimator with 150 corners, a 15 px tracking window and no network: about half the
+cost per pair and no network pass on ambiguous pairs (the live assistant's default; docs/live.md)."""
 """What ``estimate``, ``train --targets online``, the demo and ``evaluate`` use unless told otherwise."""
-DEEP_ESTIMATORS = ("guided", "deep")
+DEEP_ESTIMATORS = ("guided", "guided_fast", "deep")
 """Estimators with a network (``--weights``, ``--amp`` and ``--refine`` apply to it)."""
 DEFAULT_WEIGHTS = "estimator_default.pt"
 
@@ -55,6 +58,12 @@ def make_estimator(name: str, *, weights: str | Path | None = None, device: str 
         from .guided import GuidedEstimator
 
         return GuidedEstimator(make_estimator("deep", weights=weights, device=device, **kw))
+    if name == "guided_fast":
+        from .guided import GuidedEstimator
+
+        est = GuidedEstimator(make_estimator("deep", weights=weights, device=device, **kw), **GUIDED_FAST)
+        est.name = "guided_fast"
+        return est
     if name == "deep":
         from .deep import is_torchscript_file, load_authors_torchscript, load_estimator
 

@@ -92,6 +92,8 @@ class LiveConfig:
         fov_tolerance: a circle whose centre or radius moved by more than this share of the radius is a new view.
         intrinsics: ``(fx, fy, cx, cy)`` in pixels of the **source** frame (None: from ``hfov_deg``).
         hfov_deg: horizontal field of view across the circle's diameter (the whole frame width without a circle).
+        parallel: run the predictor's image branch in a worker thread while the estimator measures the newest
+            pair (the same result; on 2 cores the latency is about the larger of the two instead of their sum).
         servo: the servo options.
     """
 
@@ -102,6 +104,7 @@ class LiveConfig:
     fov_tolerance: float = 0.05
     intrinsics: tuple[float, float, float, float] | None = None
     hfov_deg: float = 70.0
+    parallel: bool = True
     servo: ServoConfig = field(default_factory=ServoConfig)
 
     def __post_init__(self) -> None:
@@ -226,6 +229,7 @@ class Assistant:
             T_scope_cam=None if cfg.servo.T_scope_cam is None else np.asarray(cfg.servo.T_scope_cam, float))
         self.controller = None
         self.intrinsics = None
+        self._pool = None  # one worker thread for the predictor's image branch (config.parallel)
         # counters a caller can read (run summaries, benchmarks)
         self.frames_in = 0          # frames pushed
         self.frames_used = 0        # frames that entered the buffer (after resampling)
@@ -247,7 +251,7 @@ class Assistant:
 
     # ------------------------------------------------------------------------------------------------------
     @classmethod
-    def from_checkpoint(cls, checkpoint, *, estimator="guided", weights=None, backend: str = "torch",
+    def from_checkpoint(cls, checkpoint, *, estimator="guided_fast", weights=None, backend: str = "torch",
                         config: LiveConfig | None = None, device: str = "cpu", **kw) -> Assistant:
         """An assistant from a predictor checkpoint (``.pt``, or an exported ``.onnx`` / TorchScript file with
         ``backend`` ``onnxruntime`` / ``torchscript``) and an estimator name (or object)."""
@@ -432,12 +436,45 @@ class Assistant:
             self._small.pop(k, None)
         for k in [k for k in self._motions if k < m - self.span]:
             del self._motions[k]
+        due = predict and self.due(m)
+        # the predictor's image branch needs only the frames: it runs beside the newest pair's estimate
+        recall = self._recall(m) if due else None
+        features = self._features_async(recall) if due else None
         a = m - self.dn
         if a >= 0 and a in self._crops and self.needs_pair(a):
             self._estimate(a, m)
-        if predict and self.due(m):
-            return self._predict(m, start)
+        if due:
+            return self._predict(m, start, recall, features)
         return None
+
+    def _recall(self, m: int) -> torch.Tensor:
+        """The recall frames of the prediction at buffer frame ``m`` at the predictor's input size, ``(1, N, 3, h,
+        w)`` float in [0, 1] (resized as ``evaluate`` does)."""
+        from ..data.sequences import resize_frames
+
+        s = m - (self.span - 1)
+        for f in range(s, m + 1, self.dn):
+            if f not in self._small:
+                self._small[f] = resize_frames(self._crops[f][None], self.input_size)[0]
+        return frames_to_tensor(np.stack([self._small[f] for f in range(s, m + 1, self.dn)]))[None]
+
+    def _features_async(self, recall: torch.Tensor):
+        """A future of the predictor's image branch (None: the predictor has no separate one, e.g. an exported
+        graph, or ``config.parallel`` is off: it runs whole after the estimate)."""
+        if not (self.config.parallel and hasattr(self.predictor, "image_features")):
+            return None
+        if self._pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="predictor")
+
+        def run():
+            t = self.clock()
+            with torch.inference_mode():
+                out = self.predictor.image_features(recall)
+            return out, self.clock() - t
+
+        return self._pool.submit(run)
 
     def _estimate(self, a: int, b: int) -> None:
         t = self.clock()
@@ -450,26 +487,22 @@ class Assistant:
         self.timings["estimator"].append(self.clock() - t)
         self.network_pairs += int(any(getattr(self.estimator, "last_network", None) or [False]))
 
-    def _predict(self, m: int, start: float) -> Prediction | None:
-        from ..data.sequences import resize_frames
+    def _predict(self, m: int, start: float, recall: torch.Tensor, features=None) -> Prediction | None:
         from ..geometry import duv_to_homography
         from ..prediction.model import predict
 
         s = m - (self.span - 1)
         frames = [s + i * self.dn for i in range(self.recall)]
         pairs = [self._motions.get(f) for f in frames[:-1]]
+        feats, spent = features.result() if features is not None else (None, 0.0)
         if self.history and any(p is None or not p[1] for p in pairs):
             self.skipped += 1
             return None
         t = self.clock()
-        for f in frames:
-            if f not in self._small:
-                self._small[f] = resize_frames(self._crops[f][None], self.input_size)[0]
-        recall = frames_to_tensor(np.stack([self._small[f] for f in frames]))[None]  # float in [0, 1]
         hist = torch.from_numpy(np.stack([p[0] for p in pairs]))[None] if self.history else None
         with torch.inference_mode():
-            duv = predict(self.predictor, recall, hist, self.input_size)[0, 0].float().cpu()
-        self.timings["predictor"].append(self.clock() - t)
+            duv = predict(self.predictor, recall, hist, self.input_size, features=feats)[0, 0].float().cpu()
+        self.timings["predictor"].append(self.clock() - t + spent)  # its image branch ran beside the estimator
         t = self.clock()
         duv_np = duv.numpy().astype(np.float32)
         H = duv_to_homography(duv.double()[None], WORK_SIZE)[0].numpy()

@@ -69,7 +69,7 @@ def _finish_part(part: Path, final: Path) -> None:
         os.replace(part, final)
 
 
-def run_live(source: str, checkpoint: str | os.PathLike, *, estimator: str = "guided", weights: str | None = None,
+def run_live(source: str, checkpoint: str | os.PathLike, *, estimator: str = "guided_fast", weights: str | None = None,
              backend: str = "torch", config: LiveConfig | None = None, out: str | os.PathLike | None = None,
              overlay: str | os.PathLike | None = None, ros2_bag: str | os.PathLike | None = None,
              realtime: bool = False, topic: str | None = None, fps: float | None = None, threads: int | None = None,
@@ -81,14 +81,16 @@ def run_live(source: str, checkpoint: str | os.PathLike, *, estimator: str = "gu
 
     Args:
         checkpoint: the predictor (``.pt``; ``.onnx`` with ``backend="onnxruntime"``, which also exports a ``.pt``
-            on the fly). estimator, weights: the motion estimator (default ``guided``, the shipped network).
+            on the fly). estimator, weights: the motion estimator (default ``guided_fast``: ``guided`` with fewer
+            corners and no network pass, for a bounded time per pair; the shipped network's weights).
         out: JSONL file, one :meth:`~endomotion.live.assistant.Prediction.to_json` per line, flushed per line
             into ``FILE.part`` and renamed when the stream ends (stops, stalls, is interrupted); ``"-"``: stdout.
         overlay: an overlay video (the predicted view in yellow over the live crop). ros2_bag: a ROS 2 bag with
             ``geometry_msgs/TwistStamped`` and the ``duv`` (``std_msgs/Float32MultiArray``); after the last
             prediction a zero twist ``timeout_s`` later (the watchdog).
         realtime: read a file at its frame rate, dropping frames only when behind. fps: of a folder of images.
-        threads: torch intra-op threads (default all usable cores). max_frames: stop after this many frames.
+        threads: torch intra-op threads (default 1 with ``config.parallel`` and the torch backend, else all usable
+            cores). max_frames: stop after this many frames.
         echo: a callable given each JSON line (e.g. ``print`` for a progress view); None: nothing.
 
     Raises:
@@ -104,7 +106,8 @@ def run_live(source: str, checkpoint: str | os.PathLike, *, estimator: str = "gu
     out_path = None if out in (None, "-") else Path(out)
     paths = [out_path, Path(overlay) if overlay else None, Path(ros2_bag) if ros2_bag else None]
     _refuse_existing(paths, overwrite)
-    torch.set_num_threads(int(threads or usable_cores()))
+    # one torch thread beside the estimator's (config.parallel: the image branch has a core of its own)
+    torch.set_num_threads(int(threads or (1 if cfg.parallel and backend == "torch" else usable_cores())))
     src = source if isinstance(source, FrameSource) else open_source(str(source), topic=topic, realtime=realtime,
                                                                      fps=fps, stall_timeout_s=stall_timeout_s)
     summary = LiveSummary()

@@ -99,39 +99,52 @@ class MotionPredictor(nn.Module):
         self.init_source = initialise(self, init, init_weights)
 
     def forward(self, clip: Tensor, history: Tensor | None = None) -> Tensor:
+        return self.from_features(self.image_features(clip), history, (clip.shape[-2], clip.shape[-1]))
+
+    def image_features(self, clip: Tensor) -> Tensor:
+        """The image branch alone: ``clip`` ``(B, N, 3, H, W)`` -> the ResNet's output ``(B, F)`` (pooled features
+        with history, else the ``8 M`` outputs). It does not depend on the recall motions, so a live loop can run
+        it while the newest motion is being measured (:meth:`from_features` finishes)."""
         if clip.ndim != 5 or clip.shape[1] != self.recall or clip.shape[2] != 3:
             raise ValueError(f"clip must be (B, {self.recall}, 3, H, W), got {tuple(clip.shape)}")
-        b = clip.shape[0]
-        x = (clip.flatten(1, 2) - self.mean) / self.std
+        return self.net((clip.flatten(1, 2) - self.mean) / self.std)
+
+    def from_features(self, features: Tensor, history: Tensor | None, size: tuple[int, int]) -> Tensor:
+        """The rest of :meth:`forward` from :meth:`image_features` ``(B, F)`` and the history ``(B, N - 1, 4, 2)``
+        (px of the input ``size`` ``(H, W)``): ``(B, M, 4, 2)``."""
+        b = features.shape[0]
         if not self.history:
             if history is not None:
                 raise ValueError("this predictor takes no motion history (it was built with history=False)")
-            return self.net(x).view(b, self.preview, 4, 2)
+            return features.view(b, self.preview, 4, 2)
         if history is None or history.shape != (b, self.recall - 1, 4, 2):
             got = None if history is None else tuple(history.shape)
             raise ValueError(f"history must be (B, {self.recall - 1}, 4, 2) recall motions, got {got}")
-        unit = clip.shape[-1] / HISTORY_UNITS
-        h = self.history_net(history.to(x.dtype).flatten(1) / unit)
-        out = self.head(torch.cat([self.net(x), h], dim=1))
+        unit = size[1] / HISTORY_UNITS
+        dtype = features.dtype if features.dtype in (torch.float32, torch.float64) else torch.float32  # autocast
+        h = self.history_net(history.to(dtype).flatten(1) / unit)
+        out = self.head(torch.cat([features, h], dim=1))
         out = (out * unit).view(b, self.preview, 4, 2)
         if self.residual is not None:
             out = out + taylor(history.to(out.dtype), self.residual, self.preview,
-                               (clip.shape[-2], clip.shape[-1])).to(out.dtype)
+                               (int(size[0]), int(size[1]))).to(out.dtype)
         return out
 
 
 def predict(model: MotionPredictor, recall: Tensor, history: Tensor | None = None,
-            input_size: tuple[int, int] | None = None) -> Tensor:
+            input_size: tuple[int, int] | None = None, *, features: Tensor | None = None) -> Tensor:
     """Run ``model`` with motions at 240x320: ``history`` ``(B, N - 1, 4, 2)`` in pixels at 240x320 (ignored by
     a model without history), ``recall`` ``(B, N, 3, h, w)`` at the model's input size; returns ``(B, M, 4, 2)``
-    in pixels at 240x320."""
+    in pixels at 240x320. ``features``: ``model.image_features(recall)`` computed already (the live loop runs
+    it beside the estimator); the result is the same."""
     size = tuple(input_size or recall.shape[-2:])
     hist = None
     if model.history:
         if history is None:
             raise ValueError("this predictor needs the recall motions (history)")
         hist = rescale_duv(history.to(recall.device, recall.dtype), WORK_SIZE, size)
-    return rescale_duv(model(recall, hist), size, WORK_SIZE)
+    out = model(recall, hist) if features is None else model.from_features(features, hist, size)
+    return rescale_duv(out, size, WORK_SIZE)
 
 
 def motion_predictor(backbone: str = "resnet34", recall: int = 14, preview: int = 1, *,
