@@ -61,10 +61,13 @@ def _decode(video: Path) -> tuple[list[np.ndarray], list[float]]:
     return frames, times
 
 
-def _run(frames, predictor, meta, estimator: str, crop: str) -> dict:
+def _run(frames, predictor, meta, estimator: str, crop: str, corners: int | None = None) -> dict:
     from endomotion.estimation.registry import make_estimator
 
-    a = Assistant(predictor, make_estimator(estimator), meta, LiveConfig(crop=crop))
+    est = make_estimator(estimator)
+    if corners:
+        est.max_corners = corners
+    a = Assistant(predictor, est, meta, LiveConfig(crop=crop))
     a.warmup()
     lat = []
     t0 = time.perf_counter()
@@ -94,11 +97,17 @@ def main() -> int:
     ap.add_argument("--threads", type=int, default=1, help="torch threads (live's default: 1, beside the estimator)")
     ap.add_argument("--backends", nargs="+", default=["torch", "onnxruntime"])
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--cv-threads", type=int, help="cv2.setNumThreads (default: OpenCV's)")
+    ap.add_argument("--corners", type=int, help="max_corners of the estimator (default: its own)")
     args = ap.parse_args()
     if not args.video.is_file():
         print(f"error: {args.video}: no such video (the real clip is ../shared/data/endo.mp4)", file=sys.stderr)
         return 1
     torch.set_num_threads(args.threads)
+    if args.cv_threads is not None:
+        import cv2
+
+        cv2.setNumThreads(args.cv_threads)
     frames, decode = _decode(args.video)
     print(machine_header())
     print(f"video {args.video.name}: {len(frames)} frames {frames[0].shape[1]}x{frames[0].shape[0]}; estimator "
@@ -108,7 +117,7 @@ def main() -> int:
         ck = args.checkpoint or _demo_predictor(Path(tmp))
         for backend in args.backends:
             predictor, meta = load_live_predictor(ck, backend=backend)
-            r = _run(frames, predictor, meta, args.estimator, args.crop)
+            r = _run(frames, predictor, meta, args.estimator, args.crop, args.corners)
             r["decode"] = decode
             out[backend] = r
     header = ["component", "n", "p50 ms", "p99 ms", "p50 / 40 ms", "p99 / 40 ms"]

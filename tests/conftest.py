@@ -102,3 +102,17 @@ class MeanShift:
         duv = torch.zeros(len(d), 4, 2)
         duv[..., 0] = d[:, None]
         return EstimatorOutput(duv, torch.ones(len(d), dtype=torch.bool))
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _private_cache(tmp_path_factory):
+    """Caches the library writes (the live loop's exported image branch) go to a temporary folder, not ~/.cache."""
+    import os
+
+    old = os.environ.get("XDG_CACHE_HOME")
+    os.environ["XDG_CACHE_HOME"] = str(tmp_path_factory.mktemp("cache"))
+    yield
+    if old is None:
+        os.environ.pop("XDG_CACHE_HOME", None)
+    else:
+        os.environ["XDG_CACHE_HOME"] = old

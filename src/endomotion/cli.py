@@ -648,7 +648,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--ros2-bag", help="ROS 2 bag of geometry_msgs/TwistStamped and the duv (needs rosbags)")
     s.add_argument("--realtime", action="store_true",
                    help="read a file at its frame rate, dropping frames only when behind")
-    s.add_argument("--backend", default="torch", choices=["torch", "onnxruntime"])
+    s.add_argument("--backend", default="onnxruntime", choices=["torch", "onnxruntime"],
+                   help="onnxruntime: an .onnx of `export`, or a .pt whose image branch is exported on the fly and "
+                        "runs beside the estimator (the faster on a CPU); torch: the checkpoint as it is")
     s.add_argument("--topic", help="image topic of a ROS bag")
     s.add_argument("--fps", type=_positive_float, help="frame rate of a folder of images (default 25)")
     s.add_argument("--intrinsics", type=_floats(4, "fx,fy,cx,cy"), metavar="FX,FY,CX,CY",

@@ -118,7 +118,7 @@ def test_never_runs_the_network(real_pairs):
     assert out.valid.all() and float(out.duv.abs().max()) < 1e-6 and torch.allclose(out.err_px, torch.full((2,), 2.5))
     assert prior.calls == 0 and e.last_source == ["prior", "prior"] and not any(e.last_network)
     fast = make_estimator("guided_fast")
-    assert fast.name == "guided_fast" and fast.network == "never" and fast.max_corners == 150
+    assert fast.name == "guided_fast" and fast.network == "never" and fast.max_corners == 100
 
 
 def test_a_network_failure_stays_invalid():

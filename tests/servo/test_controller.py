@@ -94,3 +94,16 @@ def test_a_degenerate_motion_is_a_zero_twist_not_an_exception():
     collapsed = np.array([(w - 1) / 2, (h - 1) / 2]) - corners
     assert c.update(collapsed, now=0.1).is_zero() and c.reason in ("invalid", "static")
     assert c.command(0.2).is_zero()
+
+
+def test_a_precomputed_label_and_homography_give_the_same_twist():
+    import torch
+
+    from endomotion.geometry import duv_to_homography
+
+    d = pan(5.0)
+    d[1, 1] = 2.0
+    H = duv_to_homography(torch.from_numpy(d)[None], (240, 320))[0].numpy()
+    a, b = make(), make()
+    assert np.allclose(a.update(d, now=0.0).vector, b.update(d, now=0.0, static=False, homography=H).vector)
+    assert b.update(d, now=0.1, static=True, homography=H).is_zero() and b.reason == "static"

@@ -17,9 +17,10 @@ __all__ = ["ESTIMATORS", "DEFAULT_ESTIMATOR", "DEEP_ESTIMATORS", "EstimatorSet",
 
 ESTIMATORS = ("guided", "guided_fast", "deep", "sift", "magsac", "orb", "loftr")
 DEFAULT_ESTIMATOR = "guided"
-GUIDED_FAST = {"max_corners": 150, "window": 15, "network": "never"}
-"""``guided_fast``: the guided estimator with 150 corners, a 15 px tracking window and no network: about half the
-cost per pair and no network pass on ambiguous pairs (the live assistant's default; docs/live.md)."""
+GUIDED_FAST = {"max_corners": 100, "window": 15, "network": "never", "identity_min_shift": float("inf")}
+"""``guided_fast``: the guided estimator with 100 corners, a 15 px tracking window, no network and no second
+tracking from no motion on ambiguous pairs: one tracking pass per pair, about a third of ``guided``'s time and no
+spikes (the live assistant's default; docs/live.md)."""
 """What ``estimate``, ``train --targets online``, the demo and ``evaluate`` use unless told otherwise."""
 DEEP_ESTIMATORS = ("guided", "guided_fast", "deep")
 """Estimators with a network (``--weights``, ``--amp`` and ``--refine`` apply to it)."""

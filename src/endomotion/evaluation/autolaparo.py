@@ -62,7 +62,7 @@ from ..prediction.checkpoint import load_predictor
 from ..prediction.data import PairMotions
 from ..prediction.model import predict
 from ..prediction.taylor import taylor
-from .stats import motion_components
+from .stats import classify_labels, motion_components  # noqa: F401  (classify_labels: re-exported)
 from .summary import sigma_for, table_name
 
 __all__ = ["LABELS", "ONSET_SECONDS", "classify_labels", "evaluate_autolaparo", "format_autolaparo",
@@ -88,28 +88,6 @@ def source_scale(entry: VideoEntry, size: tuple[int, int] = WORK_SIZE) -> tuple[
         h, w = entry.source_size
         return float(w) / size[1], float(h) / size[0]
     return 1.0, 1.0
-
-
-def classify_labels(duv: np.ndarray | torch.Tensor, sigma: float, *,
-                    scale: tuple[float, float] | np.ndarray | None = None) -> np.ndarray:
-    """``(N, 4, 2)`` motions at 240x320 -> label ids 0..6 (static, up, down, left, right, zoom_in, zoom_out).
-
-    Static when the mean corner norm (pixels at 240x320, the units of ``sigma``) is below ``sigma``; else the
-    largest of ``|tx|``, ``|ty|`` (centre displacement) and ``|zoom|`` (mean inward radial corner motion) names
-    the label, its sign the direction (:func:`~endomotion.evaluation.stats.motion_components`).
-
-    Args:
-        scale: ``(sx, sy)`` or ``(N, 2)``: source pixels per pixel (:func:`source_scale`). The components are
-            then measured in source-aspect units, after mapping the frame back through its resize, so an
-            anisotropically squashed clip is classified as its camera moved. ``None`` (or equal factors, a
-            4:3 crop): in pixels, as before.
-    """
-    c = motion_components(duv, WORK_SIZE, scale=scale)
-    mags = np.stack([np.abs(c.tx), np.abs(c.ty), np.abs(c.zoom)], axis=1)
-    k = np.argmax(mags, axis=1)
-    out = np.where(k == 0, np.where(c.tx > 0, 4, 3),
-                   np.where(k == 1, np.where(c.ty > 0, 2, 1), np.where(c.zoom > 0, 5, 6)))
-    return np.where(c.size < sigma, 0, out).astype(np.int64)
 
 
 def _confusion(true: np.ndarray, pred: np.ndarray) -> list[list[int]]:

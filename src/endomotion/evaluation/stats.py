@@ -169,6 +169,28 @@ def motion_components(duv: np.ndarray | Tensor, size: tuple[int, int] = WORK_SIZ
                             zoom=zoom.numpy(), rotation=rot.numpy())
 
 
+def classify_labels(duv: np.ndarray | torch.Tensor, sigma: float, *,
+                    scale: tuple[float, float] | np.ndarray | None = None) -> np.ndarray:
+    """``(N, 4, 2)`` motions at 240x320 -> label ids 0..6 (static, up, down, left, right, zoom_in, zoom_out).
+
+    Static when the mean corner norm (pixels at 240x320, the units of ``sigma``) is below ``sigma``; else the
+    largest of ``|tx|``, ``|ty|`` (centre displacement) and ``|zoom|`` (mean inward radial corner motion) names
+    the label, its sign the direction (:func:`~endomotion.evaluation.stats.motion_components`).
+
+    Args:
+        scale: ``(sx, sy)`` or ``(N, 2)``: source pixels per pixel (:func:`source_scale`). The components are
+            then measured in source-aspect units, after mapping the frame back through its resize, so an
+            anisotropically squashed clip is classified as its camera moved. ``None`` (or equal factors, a
+            4:3 crop): in pixels, as before.
+    """
+    c = motion_components(duv, WORK_SIZE, scale=scale)
+    mags = np.stack([np.abs(c.tx), np.abs(c.ty), np.abs(c.zoom)], axis=1)
+    k = np.argmax(mags, axis=1)
+    out = np.where(k == 0, np.where(c.tx > 0, 4, 3),
+                   np.where(k == 1, np.where(c.ty > 0, 2, 1), np.where(c.zoom > 0, 5, 6)))
+    return np.where(c.size < sigma, 0, out).astype(np.int64)
+
+
 def classify_motion(duv: np.ndarray | Tensor, sigma: float, *, size: tuple[int, int] = WORK_SIZE,
                     dominance: float = 0.6, codes: bool = False) -> np.ndarray:
     """Classify each motion into one of :data:`MOTION_CLASSES`.

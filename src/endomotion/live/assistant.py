@@ -208,7 +208,7 @@ class Assistant:
 
     def __init__(self, predictor, estimator, meta: dict, config: LiveConfig | None = None, *,
                  clock: Callable[[], float] = time.perf_counter):
-        from ..evaluation.autolaparo import classify_labels  # noqa: F401  (imported here, not in the first frame's time)
+        from ..evaluation.stats import classify_labels  # noqa: F401  (imported here, not in the first frame's time)
         from ..servo import ServoController, TrocarScope
 
         self.predictor, self.estimator, self.meta = predictor, estimator, dict(meta)
@@ -508,11 +508,11 @@ class Assistant:
         H = duv_to_homography(duv.double()[None], WORK_SIZE)[0].numpy()
         errs = [p[2] for p in pairs[-3:] if p is not None] if self.history else []
         err = max(errs) if errs and all(math.isfinite(e) for e in errs) else None
+        label = self._label(duv_np)
         now = self.clock()
-        twist = self.controller.update(duv_np, now, err)
+        twist = self.controller.update(duv_np, now, err, static=label == "static", homography=H)
         reason = self.controller.reason
         joints = self._scope.project(twist, (0.0, 0.0, 0.0, self.config.servo.insertion_m)).rates
-        label = self._label(duv_np)
         self.timings["servo"].append(self.clock() - t)
         index, time_s = self._stamp[m]
         return Prediction(frame=index, time=time_s, duv=duv_np, homography=H, label=label, twist=twist,
@@ -520,7 +520,7 @@ class Assistant:
                           latency_ms=(self.clock() - start) * 1e3)
 
     def _label(self, duv: np.ndarray) -> str:
-        from ..evaluation.autolaparo import classify_labels
+        from ..evaluation.stats import classify_labels
 
         if not np.isfinite(duv).all():
             return "static"
@@ -578,8 +578,9 @@ def _onnx_suffix(path) -> bool:
 
 
 def load_live_predictor(checkpoint, *, backend: str = "torch", device: str = "cpu"):
-    """``(predictor, meta)`` for :class:`Assistant`: a ``.pt`` checkpoint in torch, or an exported model
-    (``backend="onnxruntime"``: an ``.onnx`` file, or a ``.pt`` exported on the fly)."""
+    """``(predictor, meta)`` for :class:`Assistant`: a ``.pt`` checkpoint in torch, or with
+    ``backend="onnxruntime"`` an exported ``.onnx`` file (one graph) or a ``.pt`` whose image branch is exported
+    on the fly (:class:`~endomotion.live.split.OnnxImageBranchPredictor`: it runs beside the estimator)."""
     from ..prediction.checkpoint import load_predictor
 
     if backend == "torch":
@@ -587,14 +588,14 @@ def load_live_predictor(checkpoint, *, backend: str = "torch", device: str = "cp
             raise UsageError(f"{checkpoint}: an ONNX file runs with --backend onnxruntime")
         return load_predictor(checkpoint, device)
     if backend == "onnxruntime":
-        from ..deploy import export_model, load_exported
+        from ..deploy import load_exported
 
-        if _onnx_suffix(checkpoint):
+        if _onnx_suffix(checkpoint):  # one graph: it runs after the newest motion is measured
             return load_exported(checkpoint, kind="predictor")
-        import tempfile
-        from pathlib import Path
+        from .split import OnnxImageBranchPredictor, cache_path  # a .pt: its image branch beside the estimator
 
-        with tempfile.TemporaryDirectory(prefix="endomotion-live-") as tmp:  # the session holds the model in memory
-            onnx = export_model(checkpoint, Path(tmp) / "predictor.onnx", "onnx", kind="predictor")
-            return load_exported(onnx, kind="predictor")
+        model, meta = load_predictor(checkpoint, device)
+        size = tuple(meta.get("input_size", WORK_SIZE))
+        # one onnxruntime thread: the branch has a core of its own beside the estimator's
+        return OnnxImageBranchPredictor(model, size, threads=1, cache=cache_path(checkpoint, size)), meta
     raise UsageError(f"backend must be torch or onnxruntime, got {backend!r}")

@@ -70,7 +70,7 @@ def _finish_part(part: Path, final: Path) -> None:
 
 
 def run_live(source: str, checkpoint: str | os.PathLike, *, estimator: str = "guided_fast", weights: str | None = None,
-             backend: str = "torch", config: LiveConfig | None = None, out: str | os.PathLike | None = None,
+             backend: str = "onnxruntime", config: LiveConfig | None = None, out: str | os.PathLike | None = None,
              overlay: str | os.PathLike | None = None, ros2_bag: str | os.PathLike | None = None,
              realtime: bool = False, topic: str | None = None, fps: float | None = None, threads: int | None = None,
              stall_timeout_s: float = 5.0, overwrite: bool = False, max_frames: int | None = None,

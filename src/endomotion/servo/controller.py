@@ -84,11 +84,15 @@ class ServoController:
             if val is not None and not (math.isfinite(val) and val >= 0):
                 raise ValueError(f"{name} must be None or finite and >= 0, got {val}")
 
-    def update(self, duv, now: float, err_px: float | None = None) -> Twist:
+    def update(self, duv, now: float, err_px: float | None = None, *, static: bool | None = None,
+               homography: np.ndarray | None = None) -> Twist:
         """Feed one prediction (``duv`` ``(4, 2)`` px, current frame -> predicted view) received at ``now`` (s).
 
         Returns the (deadbanded, saturated) twist it asks for; :attr:`reason` says why it is zero, if it is
         (``"static"``, ``"low_confidence"``, ``"invalid"``), else ``"ok"``; :attr:`label` is its motion class.
+        A caller that has classified the motion already (the live loop) passes ``static`` (then :attr:`label` is
+        ``"static"`` or ``None``) and may pass the ``homography`` of ``duv`` (``H_t_from_tn``, 3x3), which the law
+        would otherwise recompute: each saves a few ms per prediction.
         """
         from ..evaluation.stats import classify_motion  # lazy: keeps `import endomotion.servo` light
 
@@ -99,11 +103,14 @@ class ServoController:
             tw, why = Twist.zero(), "invalid"
         else:
             d = d.reshape(1, 4, 2)
-            try:
-                self.label = str(classify_motion(d, self.sigma, size=self.law.intrinsics.size,
-                                                 dominance=self.dominance)[0])
-            except (ValueError, RuntimeError):
-                self.label = "invalid"
+            if static is not None:
+                self.label = "static" if static else None
+            else:
+                try:
+                    self.label = str(classify_motion(d, self.sigma, size=self.law.intrinsics.size,
+                                                     dominance=self.dominance)[0])
+                except (ValueError, RuntimeError):
+                    self.label = "invalid"
             conf_bad = (self.max_err_px is not None and err_px is not None
                         and not (float(err_px) <= self.max_err_px))  # NaN (unknown) is not <=: rejected
             if self.label == "invalid":
@@ -114,7 +121,8 @@ class ServoController:
                 tw, why = Twist.zero(), "low_confidence"
             else:
                 try:  # a finite but degenerate motion (singular homography) is invalid, never an exception here
-                    tw, why = saturate(self.law.twist_from_duv(d[0]), self.max_v, self.max_w), "ok"
+                    raw = self.law.twist(homography) if homography is not None else self.law.twist_from_duv(d[0])
+                    tw, why = saturate(raw, self.max_v, self.max_w), "ok"
                 except (ValueError, RuntimeError, np.linalg.LinAlgError):
                     tw, why = Twist.zero(), "invalid"
         self._twist, self._update_reason, self.reason = tw, why, why
