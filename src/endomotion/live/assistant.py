@@ -251,7 +251,7 @@ class Assistant:
 
     # ------------------------------------------------------------------------------------------------------
     @classmethod
-    def from_checkpoint(cls, checkpoint, *, estimator="guided_fast", weights=None, backend: str = "torch",
+    def from_checkpoint(cls, checkpoint, *, estimator="guided_fast", weights=None, backend: str = "onnxruntime",
                         config: LiveConfig | None = None, device: str = "cpu", **kw) -> Assistant:
         """An assistant from a predictor checkpoint (``.pt``, or an exported ``.onnx`` / TorchScript file with
         ``backend`` ``onnxruntime`` / ``torchscript``) and an estimator name (or object)."""

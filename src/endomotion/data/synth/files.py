@@ -278,8 +278,9 @@ def render_parallel(out_dir: str | os.PathLike, groups: list[tuple[str, int, int
                     workers: int, progress: Callable[[int], None] | None = None) -> list[str]:
     """Render the missing videos of several :func:`synthesize` calls at once, ``workers`` at a time in worker
     processes (spawned: no fork of a process that holds threads). ``groups``: ``(prefix, seed, videos)`` as
-    :func:`synthesize` takes them, with ``config.seconds`` already set. The videos are bit-identical to those
-    rendered one by one (each depends on its config and seed only); :func:`synthesize` then finds them complete.
+    :func:`synthesize` takes them, with ``config.seconds`` already set. The videos are those rendered one by one
+    (each depends on its config and seed only: the same ground-truth files byte for byte, the same frames; the
+    H.264 bytes may differ with the encoder's threading); :func:`synthesize` then finds them complete.
     ``progress(done_frames)`` advances per finished video. Returns the ids rendered. (Spawned workers import the
     caller's main module: a script that calls this needs the ``if __name__ == "__main__":`` guard.)
     """
