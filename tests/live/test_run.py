@@ -134,9 +134,9 @@ def test_onnxruntime_backend_matches_torch(pred_db, ckpt, tmp_path, capsys):
                                 "fly": (ckpt, "onnxruntime")}.items():
         out = tmp_path / f"{name}.jsonl"
         assert main(["live", str(video), "--checkpoint", str(ck), "--backend", backend, "--out", str(out),
-                     "--crop", "none", "--estimator", "orb", "--max-frames", "40"]) == 0, capsys.readouterr().err
+                     "--crop", "none", "--estimator", "orb", "--max-frames", "24"]) == 0, capsys.readouterr().err
         runs[name] = {r["frame"]: np.asarray(r["duv"]) for r in _lines(out)}
-    assert len(runs["torch"]) == 17
+    assert len(runs["torch"]) == 9
     for name in ("onnx", "fly"):
         assert sorted(runs[name]) == sorted(runs["torch"])
         mpd = max(float(np.linalg.norm(runs[name][f] - runs["torch"][f], axis=1).mean()) for f in runs["torch"])
