@@ -162,11 +162,17 @@ def _dynamic_axes(kind: str, names: list[str]) -> dict[str, dict[int, str]]:
     return axes
 
 
-def _onnx_bytes(model: nn.Module, example: tuple[Tensor, ...], names: list[str], kind: str, opset: int) -> bytes:
+def _onnx_bytes(model: nn.Module, example: tuple[Tensor, ...], names: list[str], kind: str, opset: int, *,
+                output: str = "duv") -> bytes:
+    """The ONNX graph of ``model`` traced on ``example`` (legacy exporter, batch axis dynamic; an estimator's
+    height and width too); ``output`` names its one output."""
     f = io.BytesIO()
+    axes = _dynamic_axes(kind, names)
+    if output != "duv":
+        axes[output] = axes.pop("duv")
     with quiet_tracing(), torch.no_grad():
         torch.onnx.export(model, example, f, dynamo=False, opset_version=int(opset), input_names=names,
-                          output_names=["duv"], dynamic_axes=_dynamic_axes(kind, names), do_constant_folding=True)
+                          output_names=[output], dynamic_axes=axes, do_constant_folding=True)
     return f.getvalue()
 
 

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 
@@ -46,6 +47,8 @@ __all__ = ["Assistant", "LiveConfig", "Prediction", "ServoConfig", "LABELS", "CR
 LABELS = ("static", "up", "down", "left", "right", "zoom_in", "zoom_out")
 """AutoLaparo's motion classes, the ``label`` of a prediction."""
 CROP_MODES = ("auto", "circle", "none")
+TIMINGS_KEPT = 10_000
+"""How many of the latest per-component timings :attr:`Assistant.timings` keeps (~7 min of frames at 25 fps)."""
 DEFAULT_FPS = 25.0
 """The frame rate assumed for a checkpoint that does not record its training videos' rate."""
 
@@ -237,7 +240,9 @@ class Assistant:
         self.resets = 0             # buffer restarts (view change, long gap)
         self.skipped = 0            # predictions due but not made (an invalid motion in the recall)
         self.network_pairs = 0      # pairs for which the guided estimator needed its network
-        self.timings: dict[str, list[float]] = {k: [] for k in ("fov", "crop", "estimator", "predictor", "servo")}
+        # the latest seconds per component (bounded: a live run lasts hours)
+        self.timings: dict[str, deque[float]] = {k: deque(maxlen=TIMINGS_KEPT)
+                                                 for k in ("fov", "crop", "estimator", "predictor", "servo")}
         self.box: CropBox | None = None
         self.circle: Circle | None = None
         self.source_size: tuple[int, int] | None = None

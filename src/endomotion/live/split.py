@@ -83,16 +83,10 @@ class OnnxImageBranchPredictor:
                 pass
 
     def _export(self, example: Tensor, opset: int) -> bytes:
-        import io
+        from ..deploy.export import _onnx_bytes
 
-        from ..deploy.export import quiet_tracing
-
-        f = io.BytesIO()
-        with quiet_tracing(), torch.no_grad():
-            torch.onnx.export(_ImageBranch(self.model).eval(), (example,), f, dynamo=False, opset_version=int(opset),
-                              input_names=["clip"], output_names=["features"],
-                              dynamic_axes={"clip": {0: "batch"}, "features": {0: "batch"}}, do_constant_folding=True)
-        return f.getvalue()
+        return _onnx_bytes(_ImageBranch(self.model).eval(), (example,), ["clip"], "predictor", opset,
+                           output="features")
 
     def image_features(self, clip: Tensor) -> Tensor:
         """``(B, N, 3, H, W)`` -> ``(B, F)`` on onnxruntime (releases the GIL while it runs)."""
