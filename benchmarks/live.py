@@ -32,6 +32,7 @@ from _common import machine_header, md_table
 
 from endomotion.io.video import iter_frames
 from endomotion.live.assistant import Assistant, LiveConfig, load_live_predictor
+from endomotion.live.run import loop_settings
 from endomotion.prediction.checkpoint import save_predictor
 from endomotion.prediction.model import MotionPredictor
 
@@ -61,7 +62,7 @@ def _decode(video: Path) -> tuple[list[np.ndarray], list[float]]:
     return frames, times
 
 
-def _run(frames, predictor, meta, estimator: str, crop: str, corners: int | None = None) -> dict:
+def _run(frames, video: Path, predictor, meta, estimator: str, crop: str, corners: int | None = None) -> dict:
     from endomotion.estimation.registry import make_estimator
 
     est = make_estimator(estimator)
@@ -70,14 +71,23 @@ def _run(frames, predictor, meta, estimator: str, crop: str, corners: int | None
     a = Assistant(predictor, est, meta, LiveConfig(crop=crop))
     a.warmup()
     lat = []
-    t0 = time.perf_counter()
-    for i, f in enumerate(frames):
-        p = a.push(f, i / 25.0)
-        if p is not None:
-            lat.append(p.latency_ms / 1e3)
-    wall = time.perf_counter() - t0
-    return {"timings": dict(a.timings), "latency": lat, "wall": wall, "frames": len(frames),
-            "network_pairs": a.network_pairs, "pairs": len(a.timings["estimator"])}
+    with loop_settings():
+        t0 = time.perf_counter()
+        for i, f in enumerate(frames):
+            p = a.push(f, i / 25.0)
+            if p is not None:
+                lat.append(p.latency_ms / 1e3)
+        wall = time.perf_counter() - t0
+        timings = {k: list(v) for k, v in a.timings.items()}
+        # as `endomotion live` runs: decoded on demand by the source's reader thread, beside the loop's idle frames
+        b = Assistant(predictor, est, meta, LiveConfig(crop=crop))
+        b.warmup()
+        t1 = time.perf_counter()
+        streamed = [p.latency_ms / 1e3 for p in b.run(str(video))]
+        stream_wall = time.perf_counter() - t1
+    return {"timings": timings, "latency": lat, "wall": wall, "frames": len(frames),
+            "network_pairs": a.network_pairs, "pairs": len(timings["estimator"]), "streamed": streamed,
+            "stream_wall": stream_wall}
 
 
 def _row(name: str, values: list[float]) -> list:
@@ -117,7 +127,7 @@ def main() -> int:
         ck = args.checkpoint or _demo_predictor(Path(tmp))
         for backend in args.backends:
             predictor, meta = load_live_predictor(ck, backend=backend)
-            r = _run(frames, predictor, meta, args.estimator, args.crop, args.corners)
+            r = _run(frames, args.video, predictor, meta, args.estimator, args.crop, args.corners)
             r["decode"] = decode
             out[backend] = r
     header = ["component", "n", "p50 ms", "p99 ms", "p50 / 40 ms", "p99 / 40 ms"]
@@ -126,13 +136,18 @@ def main() -> int:
         rows = [_row("decode (1280x720)" if frames[0].shape[1] == 1280 else "decode", r["decode"])]
         rows += [_row(k, v) for k, v in r["timings"].items()]
         rows.append(_row("latency (decoded -> prediction)", r["latency"]))
+        rows.append(_row("latency, streamed as `endomotion live` (decode on demand)", r["streamed"]))
         fps = (r["frames"]) / (r["wall"] + sum(r["decode"]))
         print(f"## backend {backend}: {len(r['latency'])} predictions, {fps:.1f} frames/s through the loop "
               f"(decoding included; real time needs 25); the estimator's network ran for {r['network_pairs']} of "
               f"{r['pairs']} pairs\n")
         print(md_table(header, rows) + "\n")
         lat = np.asarray(r["latency"]) * 1e3
+        st = np.asarray(r["streamed"]) * 1e3
+        print(f"streamed: {len(st)} predictions, {r['frames'] / r['stream_wall']:.1f} frames/s with decoding\n")
         summary[backend] = {"p50_ms": float(np.percentile(lat, 50)), "p99_ms": float(np.percentile(lat, 99)),
+                            "streamed_p50_ms": float(np.percentile(st, 50)),
+                            "streamed_p99_ms": float(np.percentile(st, 99)),
                             "fps": fps, "predictor_p50_ms": float(np.median(r["timings"]["predictor"]) * 1e3)}
     if len(summary) > 1 and "torch" in summary:
         for b, s in summary.items():

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from endomotion.errors import EndomotionError
 from endomotion.estimation.base import Estimator, EstimatorOutput
 from endomotion.estimation.guided import GuidedEstimator, corner_error, gray_uint8, translation_prior
 from endomotion.estimation.registry import DEFAULT_ESTIMATOR, make_estimator
@@ -119,6 +120,13 @@ def test_never_runs_the_network(real_pairs):
     assert prior.calls == 0 and e.last_source == ["prior", "prior"] and not any(e.last_network)
     fast = make_estimator("guided_fast")
     assert fast.name == "guided_fast" and fast.network == "never" and fast.max_corners == 100
+    # its network is loaded when something asks for it (a fingerprint), not to estimate
+    assert fast.prior._est is None
+    fast.estimate(a, b)
+    assert fast.prior._est is None
+    assert type(fast.model).__name__ == type(make_estimator("deep").model).__name__
+    with pytest.raises(EndomotionError, match="no such estimator weights"):
+        make_estimator("guided_fast", weights="/nonexistent/w.pt")
 
 
 def test_a_network_failure_stays_invalid():

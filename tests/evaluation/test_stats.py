@@ -124,6 +124,17 @@ def test_components_in_source_aspect_units():
         motion_components(duv, SIZE, scale=(1.0, 2.0, 3.0))
 
 
+def test_components_from_a_known_homography():
+    """``homography=`` (the live loop has it already) gives the components of solving for it."""
+    from endomotion.geometry import duv_to_homography
+
+    duv = duv_of(translation(5, -3), scaling(0.9), rotation(2))
+    H = duv_to_homography(torch.as_tensor(duv, dtype=torch.float64), SIZE).numpy()
+    a, b = motion_components(duv, SIZE), motion_components(duv, SIZE, homography=H)
+    for k in ("size", "tx", "ty", "zoom", "rotation"):
+        np.testing.assert_allclose(getattr(b, k), getattr(a, k), atol=1e-9)
+
+
 def test_static_threshold_and_dominance():
     duv = duv_of(translation(2, 0))
     assert classify_motion(duv, 1.0)[0] == "right"

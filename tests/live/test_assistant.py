@@ -69,6 +69,35 @@ def test_push_gives_evaluate_predictions(pred_db, table, predictor_file):
     assert min(live) == 3 * DN and all(f % DN == 0 for f in live)
 
 
+class _ImagesOnly:
+    """An estimator seen through its image interface only (no gray levels, no corners computed ahead)."""
+
+    def __init__(self, est):
+        self.est = est
+
+    def estimate(self, a, b):
+        return self.est.estimate(a, b)
+
+
+def test_guided_gray_levels_ahead_give_the_image_path_motions(pred_db, predictor_file):
+    """A guided estimator in the loop works on each frame's gray levels, with a first frame's corners found ahead
+    (off a prediction's path): the same predictions as estimating every pair from its images."""
+    from endomotion.estimation.guided import GuidedEstimator
+
+    model, meta = load_predictor(predictor_file)
+    imgs = _frames(pred_db, "synth_002")
+    runs = []
+    for wrap in (lambda e: e, _ImagesOnly):
+        est = GuidedEstimator(MeanShift(), network="never", max_corners=100, window=15)
+        a = Assistant(model, wrap(est), meta, LiveConfig(crop="none"))
+        assert a._by_gray == (wrap is not _ImagesOnly)
+        runs.append({p.frame: p.duv for img in imgs if (p := a.push(img)) is not None})
+        if a._by_gray:
+            assert a.may_predict(len(imgs) / a.fps) == a.due(len(imgs))
+    assert sorted(runs[0]) == sorted(runs[1]) and len(runs[0]) >= 20
+    assert max(float(np.abs(runs[0][f] - runs[1][f]).max()) for f in runs[0]) < 1e-5
+
+
 def test_prediction_record(pred_db, predictor_file):
     a = _assistant(predictor_file)
     preds = [p for img in _frames(pred_db, "synth_002")[:30] if (p := a.push(img)) is not None]

@@ -295,6 +295,51 @@ def test_live_source_keeps_the_newest_frame():
     assert all(int(f.image[0, 0, 0]) == f.index for f in frames)
 
 
+@pytest.mark.parametrize("ahead", [0, 3])
+def test_frames_are_decoded_on_demand_or_read_ahead(ahead):
+    """``read_ahead=0`` (the default): a frame is produced when the consumer asks for it, so decoding never
+    competes with the consumer's work; ``read_ahead=K`` produces up to K frames ahead of it."""
+    made = []
+
+    def frames():
+        for i in range(8):
+            made.append(i)
+            yield np.full((8, 8, 3), i, np.uint8)
+
+    with FrameSource.from_iterable(frames(), read_ahead=ahead) as s:
+        ahead_seen = []
+        for f in s:
+            time.sleep(0.03)  # the consumer's work: a reader that may, decodes meanwhile
+            ahead_seen.append(len(made) - 1 - f.index)
+            assert int(f.image[0, 0, 0]) == f.index
+    assert len(ahead_seen) == 8
+    if ahead == 0:
+        assert max(ahead_seen) == 0, ahead_seen
+    else:
+        assert 1 <= max(ahead_seen[:-3]) <= ahead + 1, ahead_seen
+    with pytest.raises(UsageError, match="read_ahead"):
+        FrameSource.from_iterable([], read_ahead=-1)
+
+
+def test_prefetch_decodes_one_frame_ahead_on_request():
+    made = []
+
+    def frames():
+        for i in range(6):
+            made.append(i)
+            yield np.full((8, 8, 3), i, np.uint8)
+
+    with FrameSource.from_iterable(frames()) as s:
+        first = next(s)
+        time.sleep(0.05)
+        assert first.index == 0 and len(made) == 1      # on demand: nothing ahead
+        s.prefetch()
+        s.prefetch()                                     # one frame, however often it is asked
+        time.sleep(0.05)
+        assert len(made) == 2
+        assert [f.index for f in s] == [1, 2, 3, 4, 5]
+
+
 # ---------------------------------------------------------------------------------------------------------------------
 # stalls
 

@@ -310,9 +310,16 @@ class GuidedEstimator:
                                      minDistance=self.min_distance, mask=mask, blockSize=self.block_size)
         return None if p0 is None else p0.reshape(-1, 2).astype(np.float32)
 
-    def _first(self, ga: np.ndarray, gb: np.ndarray) -> tuple[np.ndarray | None, dict | None]:
-        """Corners of ``ga`` and the candidates from the phase-correlation prior (None: too few corners)."""
-        p0 = self._corners(ga)
+    def corners(self, gray: np.ndarray) -> np.ndarray | None:
+        """The corners this estimator tracks from a frame ``t`` (``(H, W)`` uint8 gray, :func:`gray_uint8`):
+        ``(n, 2)`` float32 px, or None. A stream computes them when the frame arrives and passes them to
+        :meth:`estimate_gray` when its pair is due (the live loop)."""
+        return self._corners(gray)
+
+    def _first(self, ga: np.ndarray, gb: np.ndarray, p0=False) -> tuple[np.ndarray | None, dict | None]:
+        """Corners of ``ga`` (``p0``: given) and the candidates from the phase-correlation prior (None: too few
+        corners)."""
+        p0 = self._corners(ga) if p0 is False else p0
         if p0 is None or len(p0) < self.min_tracks:
             return p0, None
         H = translation_prior(ga, gb)
@@ -368,12 +375,31 @@ class GuidedEstimator:
     def estimate(self, img_t: Tensor, img_tn: Tensor) -> EstimatorOutput:
         """Motion from ``img_t`` to ``img_tn`` (``(B, 3, H, W)`` float in [0, 1]), with ``err_px`` ``(B,)``."""
         check_pair(img_t, img_tn)
-        B = img_t.shape[0]
-        ga, gb = gray_uint8(img_t), gray_uint8(img_tn)
+        return self.estimate_gray(gray_uint8(img_t), gray_uint8(img_tn), images=lambda: (img_t, img_tn))
+
+    def estimate_gray(self, ga: np.ndarray, gb: np.ndarray, *, corners: list | None = None,
+                      images=None) -> EstimatorOutput:
+        """:meth:`estimate` from the frames' gray levels: ``(B, H, W)`` uint8 (:func:`gray_uint8` of the
+        images, so the same answer).
+
+        Args:
+            corners: per pair, frame ``t``'s :meth:`corners` (computed ahead; None: here).
+            images: ``() -> (img_t, img_tn)``, the ``(B, 3, H, W)`` float images for the network (called only for
+                the pairs that need it; None with ``network="never"``).
+
+        Returns:
+            :class:`~endomotion.estimation.base.EstimatorOutput` on the CPU (on the images' device when given).
+        """
+        B = int(ga.shape[0])
+        if ga.shape != gb.shape or ga.ndim != 3 or ga.dtype != np.uint8 or gb.dtype != np.uint8:
+            raise ValueError(f"expected two (B, H, W) uint8 arrays of one shape, got {ga.shape} {gb.shape}")
+        p0s = [False] * B if corners is None else list(corners)
+        if len(p0s) != B:
+            raise ValueError(f"corners: one per pair expected, got {len(p0s)} for {B}")
         if self.network == "always":
-            firsts = [(self._corners(ga[b]), None) for b in range(B)]
+            firsts = [(self._corners(ga[b]) if p0s[b] is False else p0s[b], None) for b in range(B)]
         else:
-            firsts = self._map(self._first, list(ga), list(gb))
+            firsts = self._map(self._first, list(ga), list(gb), p0s)
         answers: list = [None] * B
         ambiguous = []
         for b, (_, found) in enumerate(firsts):
@@ -398,8 +424,13 @@ class GuidedEstimator:
                     need.append(b)
                 else:
                     answers[b] = _answer(c)
+        device = torch.device("cpu")
         if need:
-            idx = torch.tensor(need, device=img_t.device)
+            if images is None:
+                raise ValueError(f"network={self.network!r} needs the images of the pairs the tracks leave ambiguous")
+            img_t, img_tn = images()
+            device = img_t.device
+            idx = torch.tensor(need, device=device)
             net = self.prior.estimate(img_t.index_select(0, idx), img_tn.index_select(0, idx))
             duv_net = net.duv.detach().to("cpu", torch.float32)
             res = self._map(lambda k: self._with_network(ga[need[k]], gb[need[k]], firsts[need[k]][0],
@@ -410,15 +441,18 @@ class GuidedEstimator:
         self.last_inliers = [a[3] for a in answers]
         net_set = set(need)
         self.last_network = [b in net_set for b in range(B)]
+        if images is not None and not need:
+            device = images()[0].device
         if B == 0:
-            z = img_t.new_zeros((0, 4, 2))
-            return EstimatorOutput(duv=z, valid=torch.zeros(0, dtype=torch.bool), err_px=img_t.new_zeros(0))
+            z = torch.zeros((0, 4, 2), device=device)
+            return EstimatorOutput(duv=z, valid=torch.zeros(0, dtype=torch.bool, device=device),
+                                   err_px=torch.zeros(0, device=device))
         duv = torch.stack([a[0] for a in answers]).reshape(-1, 4, 2)
         valid = torch.isfinite(duv).flatten(1).all(dim=1)
         err = torch.tensor([a[1] for a in answers], dtype=torch.float32)
         err = torch.where(valid, err, torch.full_like(err, float("nan")))
         duv = torch.where(valid[:, None, None], duv, torch.full_like(duv, float("nan")))
-        return EstimatorOutput(duv=duv.to(img_t.device), valid=valid.to(img_t.device), err_px=err.to(img_t.device))
+        return EstimatorOutput(duv=duv.to(device), valid=valid.to(device), err_px=err.to(device))
 
 
 def _answer(c: dict) -> tuple[Tensor, float, str, int]:
@@ -428,8 +462,10 @@ def _answer(c: dict) -> tuple[Tensor, float, str, int]:
 
 def gray_uint8(img: Tensor) -> np.ndarray:
     """``(B, 3, H, W)`` float RGB in [0, 1] -> ``(B, H, W)`` uint8 gray (OpenCV's RGB2GRAY weights), batched."""
-    w = torch.tensor(_GRAY_WEIGHTS, dtype=torch.float32, device=img.device).view(1, 3, 1, 1)
-    g = (img.detach().float() * w).sum(dim=1).mul_(255.0).round_().clamp_(0, 255)
+    # plane by plane, in the order of a sum over the channels (the same bytes), at ~1/3 of its cost
+    x = img.detach().float()
+    g = x[:, 0] * _GRAY_WEIGHTS[0] + x[:, 1] * _GRAY_WEIGHTS[1] + x[:, 2] * _GRAY_WEIGHTS[2]
+    g = g.mul_(255.0).round_().clamp_(0, 255)
     return np.ascontiguousarray(g.to("cpu", torch.uint8).numpy())
 
 

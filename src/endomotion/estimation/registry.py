@@ -12,7 +12,8 @@ from pathlib import Path
 from ..errors import EndomotionError, UsageError
 from .base import Estimator
 
-__all__ = ["ESTIMATORS", "DEFAULT_ESTIMATOR", "DEEP_ESTIMATORS", "EstimatorSet", "build_estimators", "make_estimator",
+__all__ = ["ESTIMATORS", "DEFAULT_ESTIMATOR", "DEEP_ESTIMATORS", "EstimatorSet", "LazyEstimator", "build_estimators",
+           "make_estimator",
            "default_estimator_path", "shipped_weights_hash"]
 
 ESTIMATORS = ("guided", "guided_fast", "deep", "sift", "magsac", "orb", "loftr")
@@ -42,6 +43,35 @@ def shipped_weights_hash() -> str:
     return weights_hash(network_of(make_estimator("deep")))
 
 
+class LazyEstimator:
+    """``make_estimator(name, **kw)``, built on its first use (an estimate, an attribute such as ``model``).
+
+    ``guided_fast`` never runs its network; its prior is one of these, so a live start does not load it."""
+
+    def __init__(self, name: str, **kw):
+        self._args, self._est = (name, kw), None
+
+    def _built(self) -> Estimator:
+        if self._est is None:
+            name, kw = self._args
+            self._est = make_estimator(name, **kw)
+        return self._est
+
+    def estimate(self, img_t, img_tn):
+        return self._built().estimate(img_t, img_tn)
+
+    def __getattr__(self, key: str):
+        if key.startswith("__") or key in ("_args", "_est"):
+            raise AttributeError(key)
+        return getattr(self._built(), key)
+
+    def __getstate__(self) -> dict:
+        return {"_args": self._args, "_est": self._est}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+
+
 def make_estimator(name: str, *, weights: str | Path | None = None, device: str = "cpu", **kw) -> Estimator:
     """An :class:`~endomotion.estimation.base.Estimator` by name.
 
@@ -62,7 +92,11 @@ def make_estimator(name: str, *, weights: str | Path | None = None, device: str 
     if name == "guided_fast":
         from .guided import GuidedEstimator
 
-        est = GuidedEstimator(make_estimator("deep", weights=weights, device=device, **kw), **GUIDED_FAST)
+        path = Path(weights) if weights else default_estimator_path()
+        if not path.is_file():
+            raise EndomotionError(f"{path}: no such estimator weights file")
+        # it never runs its network: built when something asks for it (a fingerprint), not at every live start
+        est = GuidedEstimator(LazyEstimator("deep", weights=weights, device=device, **kw), **GUIDED_FAST)
         est.name = "guided_fast"
         return est
     if name == "deep":

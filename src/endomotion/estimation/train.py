@@ -259,7 +259,7 @@ class EstimatorModule(L.LightningModule):
 
     def configure_optimizers(self):
         opt = torch.optim.AdamW(self.model.parameters(), lr=self.cfg.lr, betas=tuple(self.cfg.betas),
-                                weight_decay=self.cfg.weight_decay)
+                                weight_decay=self.cfg.weight_decay, foreach=True)
         sched = torch.optim.lr_scheduler.StepLR(opt, step_size=max(1, self.cfg.lr_step), gamma=self.cfg.lr_gamma)
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "epoch"}}
 

@@ -131,7 +131,8 @@ class MotionComponents:
 
 
 def motion_components(duv: np.ndarray | Tensor, size: tuple[int, int] = WORK_SIZE, *,
-                      scale: tuple[float, float] | np.ndarray | None = None) -> MotionComponents:
+                      scale: tuple[float, float] | np.ndarray | None = None,
+                      homography: np.ndarray | Tensor | None = None) -> MotionComponents:
     """Decompose motions into translation, zoom and rotation (see :class:`MotionComponents`).
 
     Args:
@@ -144,6 +145,8 @@ def motion_components(duv: np.ndarray | Tensor, size: tuple[int, int] = WORK_SIZ
             are measured along the source's own diagonals, so a zoom or a roll of the source camera is one
             here too. ``None`` (or equal factors): the pixels themselves (equal factors only scale every
             component alike). ``size`` (the corner norm) is not scaled.
+        homography: ``(N, 3, 3)`` ``duv_to_homography(duv, size)`` when the caller has it (the live loop):
+            the centre displacement is read from it instead of solving for it again.
 
     Raises:
         ValueError: wrong shape or non-finite values, or a non-positive ``scale``.
@@ -157,7 +160,15 @@ def motion_components(duv: np.ndarray | Tensor, size: tuple[int, int] = WORK_SIZ
         e = np.zeros(0)
         return MotionComponents(e, e.copy(), e.copy(), e.copy(), e.copy())
     h, w = int(size[0]), int(size[1])
-    trans = center_displacement(t, (h, w)) * s[:, 0]                          # (N, 2), source-aspect units
+    if homography is None:
+        trans = center_displacement(t, (h, w))
+    else:
+        Hm = torch.as_tensor(np.asarray(homography) if not isinstance(homography, Tensor) else homography,
+                             dtype=torch.float64).reshape(n, 3, 3)
+        c0 = torch.tensor([(w - 1) / 2.0, (h - 1) / 2.0, 1.0], dtype=torch.float64)
+        q = Hm @ c0
+        trans = q[:, :2] / q[:, 2:3] - c0[:2]
+    trans = trans * s[:, 0]                                                   # (N, 2), source-aspect units
     c = torch.tensor([(w - 1) / 2.0, (h - 1) / 2.0], dtype=torch.float64)
     r = (image_corners((h, w), dtype=torch.float64) - c) * s                  # (1 or N, 4, 2) centre -> corner
     e_r = r / torch.linalg.vector_norm(r, dim=-1, keepdim=True)              # outward unit vectors
@@ -170,7 +181,8 @@ def motion_components(duv: np.ndarray | Tensor, size: tuple[int, int] = WORK_SIZ
 
 
 def classify_labels(duv: np.ndarray | torch.Tensor, sigma: float, *,
-                    scale: tuple[float, float] | np.ndarray | None = None) -> np.ndarray:
+                    scale: tuple[float, float] | np.ndarray | None = None,
+                    homography: np.ndarray | Tensor | None = None) -> np.ndarray:
     """``(N, 4, 2)`` motions at 240x320 -> label ids 0..6 (static, up, down, left, right, zoom_in, zoom_out).
 
     Static when the mean corner norm (pixels at 240x320, the units of ``sigma``) is below ``sigma``; else the
@@ -182,8 +194,9 @@ def classify_labels(duv: np.ndarray | torch.Tensor, sigma: float, *,
             then measured in source-aspect units, after mapping the frame back through its resize, so an
             anisotropically squashed clip is classified as its camera moved. ``None`` (or equal factors, a
             4:3 crop): in pixels, as before.
+        homography: ``(N, 3, 3)`` of ``duv`` at 240x320, when known (:func:`motion_components`).
     """
-    c = motion_components(duv, WORK_SIZE, scale=scale)
+    c = motion_components(duv, WORK_SIZE, scale=scale, homography=homography)
     mags = np.stack([np.abs(c.tx), np.abs(c.ty), np.abs(c.zoom)], axis=1)
     k = np.argmax(mags, axis=1)
     out = np.where(k == 0, np.where(c.tx > 0, 4, 3),

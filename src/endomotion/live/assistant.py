@@ -167,6 +167,14 @@ class Prediction:
                 "horizon_s": round(float(self.horizon_s), 4), "latency_ms": round(float(self.latency_ms), 3)}
 
 
+def gray_of(crop: np.ndarray) -> np.ndarray:
+    """``(H, W)`` uint8 gray of a uint8 RGB crop: :func:`~endomotion.estimation.guided.gray_uint8` of its float
+    image (what the estimator computes from the images offline, byte for byte)."""
+    from ..estimation.guided import gray_uint8
+
+    return gray_uint8(frames_to_tensor(crop[None]))[0]
+
+
 def intrinsics_for(box: CropBox, source_size: tuple[int, int], circle: Circle | None, cfg: LiveConfig):
     """:class:`~endomotion.servo.Intrinsics` of the 240x320 crop frame for the crop ``box`` of a source frame of
     ``source_size`` ``(H, W)``: from ``cfg.intrinsics`` (source pixels), else from ``cfg.hfov_deg`` across the
@@ -233,6 +241,8 @@ class Assistant:
         self.controller = None
         self.intrinsics = None
         self._pool = None  # one worker thread for the predictor's image branch (config.parallel)
+        # a guided estimator works on gray levels: each frame's is computed once, a first frame's corners ahead
+        self._by_gray = hasattr(estimator, "estimate_gray") and hasattr(estimator, "corners")
         # counters a caller can read (run summaries, benchmarks)
         self.frames_in = 0          # frames pushed
         self.frames_used = 0        # frames that entered the buffer (after resampling)
@@ -275,16 +285,22 @@ class Assistant:
         hist = torch.zeros(1, self.recall - 1, 4, 2) if self.history else None
         from ..prediction.model import predict
 
-        with torch.inference_mode():
-            predict(self.predictor, torch.zeros(1, self.recall, 3, h, w), hist, self.input_size)
+        clip = torch.zeros(1, self.recall, 3, h, w)
+        feats = self._features_async(clip)  # also starts the worker thread
         blank = torch.full((1, 3, *WORK_SIZE), 0.5)
         self.estimator.estimate(blank, blank)
+        with torch.inference_mode():
+            predict(self.predictor, clip, hist, self.input_size,
+                    features=None if feats is None else feats.result()[0])
 
     # ------------------------------------------------------------------------------------------------------
     def _reset_buffer(self) -> None:
         self._crops: dict[int, np.ndarray] = {}
         self._small: dict[int, np.ndarray] = {}
         self._motions: dict[int, tuple[np.ndarray, bool, float]] = {}
+        self._gray: dict[int, np.ndarray] = {}            # the frames' gray levels (a guided estimator's input)
+        self._tracked: dict[int, np.ndarray | None] = {}  # corners of a pair's first frame, computed ahead
+        self._pending: list[int] = []                     # first frames whose corners are still to compute
         self._stamp: dict[int, tuple[int, float]] = {}  # model index -> (source frame, stream time)
         self._last_m: int | None = None
 
@@ -439,29 +455,60 @@ class Assistant:
             del self._crops[k]
             self._stamp.pop(k, None)
             self._small.pop(k, None)
-        for k in [k for k in self._motions if k < m - self.span]:
-            del self._motions[k]
+        for d in (self._motions, self._gray, self._tracked):
+            for k in [k for k in d if k < m - self.span]:
+                del d[k]
         due = predict and self.due(m)
+        if not due:  # off a prediction's path: what the next predictions need of the frames so far
+            self._track_pending()
+            if self.in_recall(m):
+                self._resized(m)
         # the predictor's image branch needs only the frames: it runs beside the newest pair's estimate
         recall = self._recall(m) if due else None
         features = self._features_async(recall) if due else None
         a = m - self.dn
-        if a >= 0 and a in self._crops and self.needs_pair(a):
+        pair = a >= 0 and a in self._crops and self.needs_pair(a)
+        if self._by_gray and (pair or self.needs_pair(m)):
+            self._gray[m] = gray_of(crop)
+        if pair:
             self._estimate(a, m)
+        if self._by_gray and self.needs_pair(m):
+            self._pending.append(m)
         if due:
             return self._predict(m, start, recall, features)
         return None
 
+    def _track_pending(self) -> None:
+        for k in self._pending:
+            if k in self._gray and k not in self._tracked:
+                self._tracked[k] = self.estimator.corners(self._gray[k])
+        self._pending = []
+
     def _recall(self, m: int) -> torch.Tensor:
         """The recall frames of the prediction at buffer frame ``m`` at the predictor's input size, ``(1, N, 3, h,
         w)`` float in [0, 1] (resized as ``evaluate`` does)."""
+        s = m - (self.span - 1)
+        return frames_to_tensor(np.stack([self._resized(f) for f in range(s, m + 1, self.dn)]))[None]
+
+    def _resized(self, f: int) -> np.ndarray:
+        """Buffer frame ``f`` at the predictor's input size (resized once, as ``evaluate`` does)."""
         from ..data.sequences import resize_frames
 
-        s = m - (self.span - 1)
-        for f in range(s, m + 1, self.dn):
-            if f not in self._small:
-                self._small[f] = resize_frames(self._crops[f][None], self.input_size)[0]
-        return frames_to_tensor(np.stack([self._small[f] for f in range(s, m + 1, self.dn)]))[None]
+        if f not in self._small:
+            self._small[f] = resize_frames(self._crops[f][None], self.input_size)[0]
+        return self._small[f]
+
+    def may_predict(self, t: float) -> bool:
+        """Whether a frame at stream time ``t`` (s), pushed next, could be a prediction's (False while the view or
+        the rate's origin is still unknown)."""
+        if self._t0 is None or self.box is None:
+            return False
+        m = math.floor((t - self._t0) * self.fps + 1e-6) - self._base
+        return self.due(m) or (self._last_m is not None and m - self._last_m > self.span)
+
+    def in_recall(self, m: int) -> bool:
+        """Whether buffer frame ``m`` is a recall frame of some prediction (now or to come)."""
+        return any(self.due(m + i * self.dn) for i in range(self.recall))
 
     def _features_async(self, recall: torch.Tensor):
         """A future of the predictor's image branch (None: the predictor has no separate one, e.g. an exported
@@ -483,8 +530,14 @@ class Assistant:
 
     def _estimate(self, a: int, b: int) -> None:
         t = self.clock()
-        x = frames_to_tensor(np.stack([self._crops[a], self._crops[b]]))  # float in [0, 1], as offline
-        out = self.estimator.estimate(x[0:1], x[1:2])
+        images = lambda: tuple(frames_to_tensor(np.stack([self._crops[a], self._crops[b]]))[:, None])
+        if self._by_gray and a in self._gray and b in self._gray:  # the same answer as on the images
+            if a not in self._tracked:
+                self._tracked[a] = self.estimator.corners(self._gray[a])
+            out = self.estimator.estimate_gray(self._gray[a][None], self._gray[b][None],
+                                               corners=[self._tracked[a]], images=images)
+        else:
+            out = self.estimator.estimate(*images())  # float in [0, 1], as offline
         duv = out.duv.detach().float().cpu().numpy().reshape(4, 2)
         ok = bool(out.valid.reshape(-1)[0]) and bool(np.isfinite(duv).all())
         err = float(out.err_px.reshape(-1)[0]) if getattr(out, "err_px", None) is not None else math.nan
@@ -513,7 +566,7 @@ class Assistant:
         H = duv_to_homography(duv.double()[None], WORK_SIZE)[0].numpy()
         errs = [p[2] for p in pairs[-3:] if p is not None] if self.history else []
         err = max(errs) if errs and all(math.isfinite(e) for e in errs) else None
-        label = self._label(duv_np)
+        label = self._label(duv_np, H)
         now = self.clock()
         twist = self.controller.update(duv_np, now, err, static=label == "static", homography=H)
         reason = self.controller.reason
@@ -524,12 +577,13 @@ class Assistant:
                           servo=reason, joints=joints, err_px=err, horizon_s=self.dn / self.fps,
                           latency_ms=(self.clock() - start) * 1e3)
 
-    def _label(self, duv: np.ndarray) -> str:
+    def _label(self, duv: np.ndarray, H: np.ndarray | None = None) -> str:
         from ..evaluation.stats import classify_labels
 
-        if not np.isfinite(duv).all():
+        if not np.isfinite(duv).all() or (H is not None and not np.isfinite(H).all()):
             return "static"
-        return LABELS[int(classify_labels(duv[None].astype(np.float64), self.sigma)[0])]
+        return LABELS[int(classify_labels(duv[None].astype(np.float64), self.sigma,
+                                          homography=None if H is None else H[None])[0])]
 
     # ------------------------------------------------------------------------------------------------------
     def command(self, now: float | None = None):
@@ -559,9 +613,12 @@ class Assistant:
             # a paced source (realtime, a device, a stream) hands over each frame when it is due: the latency runs
             # from its decoding; a file read as fast as possible is decoded ahead into a queue: from its hand-over
             paced = bool(getattr(frames, "realtime", False)) or getattr(frames, "kind", None) in ("device", "url")
+            prefetch = getattr(frames, "prefetch", None)
             for n, item in enumerate(frames):
                 if max_frames is not None and n >= max_frames:
                     break
+                if prefetch is not None and hasattr(item, "time") and not self.may_predict(item.time):
+                    prefetch()  # decode the next frame beside this one's work, never beside a prediction's
                 if hasattr(item, "image"):
                     p = self.push(item.image, item.time, index=item.index,
                                   decoded_at=item.decoded_at if paced else None)
@@ -584,8 +641,9 @@ def _onnx_suffix(path) -> bool:
 
 def load_live_predictor(checkpoint, *, backend: str = "torch", device: str = "cpu"):
     """``(predictor, meta)`` for :class:`Assistant`: a ``.pt`` checkpoint in torch, or with
-    ``backend="onnxruntime"`` an exported ``.onnx`` file (one graph) or a ``.pt`` whose image branch is exported
-    on the fly (:class:`~endomotion.live.split.OnnxImageBranchPredictor`: it runs beside the estimator)."""
+    ``backend="onnxruntime"`` an exported ``.onnx`` file (one graph) or a ``.pt`` whose image branch and head are
+    exported on the first start and cached (:class:`~endomotion.live.split.OnnxImageBranchPredictor`: the branch
+    runs beside the estimator)."""
     from ..prediction.checkpoint import load_predictor
 
     if backend == "torch":
@@ -597,10 +655,8 @@ def load_live_predictor(checkpoint, *, backend: str = "torch", device: str = "cp
 
         if _onnx_suffix(checkpoint):  # one graph: it runs after the newest motion is measured
             return load_exported(checkpoint, kind="predictor")
-        from .split import OnnxImageBranchPredictor, cache_path  # a .pt: its image branch beside the estimator
+        from .split import OnnxImageBranchPredictor  # a .pt: its image branch beside the estimator
 
-        model, meta = load_predictor(checkpoint, device)
-        size = tuple(meta.get("input_size", WORK_SIZE))
         # one onnxruntime thread: the branch has a core of its own beside the estimator's
-        return OnnxImageBranchPredictor(model, size, threads=1, cache=cache_path(checkpoint, size)), meta
+        return OnnxImageBranchPredictor.from_checkpoint(checkpoint, threads=1, device=device)
     raise UsageError(f"backend must be torch or onnxruntime, got {backend!r}")

@@ -3,12 +3,13 @@ file, an overlay video and a ROS 2 bag, with a summary of what happened (latency
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import os
 import sys
 import time
-from contextlib import ExitStack
+from contextlib import ExitStack, contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -17,7 +18,10 @@ import numpy as np
 from ..errors import UsageError
 from .assistant import Assistant, LiveConfig
 
-__all__ = ["LiveSummary", "run_live"]
+__all__ = ["LiveSummary", "run_live", "loop_settings", "torch_threads", "SWITCH_INTERVAL_S"]
+
+SWITCH_INTERVAL_S = 5e-4
+"""The interpreter's thread switch interval during a live run (``sys.setswitchinterval``; Python's default 5 ms)."""
 
 
 @dataclass
@@ -54,6 +58,41 @@ class LiveSummary:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+@contextmanager
+def torch_threads(n: int):
+    """torch's intra-op threads for a live run, restored after. With ``LiveConfig.parallel`` one: the image branch
+    has the other core, and the loop's small tensor operations split over two busy cores wait for the slower half."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(max(1, int(n)))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+@contextmanager
+def loop_settings():
+    """The process settings of a live loop, restored after (``run_live`` and ``benchmarks/live.py``):
+
+    - what start-up made (torch, the models) is frozen out of the garbage collector's way: a full collection
+      over it would pause a prediction by tens of ms;
+    - the interpreter's thread switch interval is :data:`SWITCH_INTERVAL_S`: the image branch's thread gets the
+      interpreter back within 0.5 ms of its onnxruntime / torch call, not the 5 ms the estimator's Python would
+      hold it for by default.
+    """
+    gc.collect()
+    gc.freeze()
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
+    try:
+        yield
+    finally:
+        sys.setswitchinterval(interval)
+        gc.unfreeze()
 
 
 def _refuse_existing(paths: list[Path | None], overwrite: bool) -> None:
@@ -97,7 +136,6 @@ def run_live(source: str, checkpoint: str | os.PathLike, *, estimator: str = "gu
         UsageError, VideoError, CheckpointError: bad arguments, a missing or unreadable source or checkpoint (one
             line each, before any output is created).
     """
-    import torch
 
     from ..utils.machine import usable_cores
     from .sources import FrameSource, open_source
@@ -106,17 +144,17 @@ def run_live(source: str, checkpoint: str | os.PathLike, *, estimator: str = "gu
     out_path = None if out in (None, "-") else Path(out)
     paths = [out_path, Path(overlay) if overlay else None, Path(ros2_bag) if ros2_bag else None]
     _refuse_existing(paths, overwrite)
-    # one torch thread beside the estimator's (config.parallel: the image branch has a core of its own)
-    torch.set_num_threads(int(threads or (1 if cfg.parallel and backend == "torch" else usable_cores())))
     src = source if isinstance(source, FrameSource) else open_source(str(source), topic=topic, realtime=realtime,
                                                                      fps=fps, stall_timeout_s=stall_timeout_s)
     summary = LiveSummary()
     lat: list[float] = []
     with ExitStack() as stack:
+        stack.enter_context(torch_threads(int(threads or (1 if cfg.parallel else usable_cores()))))
         stack.enter_context(src)
         assistant = Assistant.from_checkpoint(checkpoint, estimator=estimator, weights=weights, backend=backend,
                                               config=cfg)
         summary.predictor_fps, summary.fps_recorded = assistant.fps, assistant.fps_recorded
+        stack.enter_context(loop_settings())
         summary.source_fps = getattr(src, "fps", None)
         sink = None
         if out_path is not None:  # flushed per line into FILE.part, renamed when the stream ends (or Ctrl-C)

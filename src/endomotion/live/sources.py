@@ -4,8 +4,10 @@
 Every source is read by a reader thread (opening, demuxing, decoding, colour conversion) that hands frames to the
 consumer through a small channel:
 
-- **files, folders, bags** (``realtime=False``): a bounded queue of :data:`READ_AHEAD` frames; the reader waits for
-  the consumer, nothing is dropped.
+- **files, folders, bags** (``realtime=False``): nothing is dropped. By default (``read_ahead=0``) the reader
+  decodes a frame when the consumer asks for it, so decoding never competes with the consumer for the cores
+  (the live loop's latency on a 2-core CPU); ``read_ahead=K`` decodes up to ``K`` frames ahead into a queue
+  (throughput when the consumer is slower than the decoder and cores are free).
 - **files, folders, bags** (``realtime=True``): the reader paces the frames on the wall clock (it sleeps until a
   frame is due: first frame at the consumer's first ``next()``, then at its stream time after it) and releases
   each into a one-frame slot. A frame still in the slot when the next one is due (the consumer is behind by more
@@ -42,7 +44,7 @@ __all__ = ["Frame", "FrameSource", "open_source", "IMAGE_SUFFIXES", "URL_SCHEMES
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 URL_SCHEMES = ("rtsp", "rtsps", "rtmp", "rtmps", "http", "https", "udp", "tcp", "srt", "rtp", "mms", "mmsh", "mmst")
 ROS_IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
-READ_AHEAD = 4            # frames a non-paced local source decodes ahead of the consumer
+READ_AHEAD = 0            # frames a non-paced local source decodes ahead of the consumer (0: on demand)
 DEFAULT_FOLDER_FPS = 25.0
 _BAG_RATE_SAMPLE = 50     # messages whose stamps give a bag's nominal rate (median difference)
 _LIVE_BAD_PACKETS = 50    # consecutive undecodable packets a live stream skips before it counts as broken
@@ -138,6 +140,10 @@ class _Channel:
             self._cond.notify_all()
             return item
 
+    def empty(self) -> bool:
+        with self._cond:
+            return not self._items
+
     def close(self) -> None:
         with self._cond:
             self._closed = True
@@ -150,11 +156,17 @@ class _Reader:
     source is collected and its ``__del__`` stops the thread."""
 
     def __init__(self, produce: Callable[[], Iterator], *, name: str, realtime: bool, live: bool,
-                 stall_timeout_s: float):
+                 stall_timeout_s: float, read_ahead: int = READ_AHEAD):
         self.produce, self.name, self.realtime, self.live = produce, name, realtime, live
         self.stall_timeout_s = float(stall_timeout_s)
-        self.channel = _Channel(1 if (realtime or live) else READ_AHEAD)
-        self.mode = "latest" if (realtime or live) else "block"
+        paced = realtime or live
+        self.channel = _Channel(1 if paced else max(1, int(read_ahead)))
+        self.mode = "latest" if paced else "block"
+        # on demand: after the first frame the reader decodes one when the consumer asks for it (an empty channel)
+        self.on_demand = not paced and int(read_ahead) <= 0
+        self._demand = threading.Condition()
+        self._wanted = 0      # frames asked for and not yet taken up by the reader
+        self._busy = False    # the reader is producing an asked-for frame
         self.stop_event = threading.Event()
         self.go = threading.Event()          # the consumer's first next(): a paced source's clock starts
         self.ready = threading.Event()       # the first frame is decoded, or opening failed
@@ -186,6 +198,31 @@ class _Reader:
             self.stop()
             raise self.open_error
 
+    def ask(self) -> None:
+        """The consumer wants a frame (or will soon: :meth:`FrameSource.prefetch`): with ``on_demand``, let the
+        reader produce one unless one is queued or on its way."""
+        if not self.on_demand:
+            return
+        with self._demand:
+            if self._wanted == 0 and not self._busy and self.channel.empty():
+                self._wanted = 1
+                self._demand.notify_all()
+
+    def _await_demand(self) -> bool:
+        """Reader side: wait until a frame is asked for (False: stopped)."""
+        with self._demand:
+            while self._wanted == 0:
+                if self.stop_event.is_set():
+                    return False
+                self._demand.wait(_POLL_S)
+            self._wanted -= 1
+            self._busy = True
+            return True
+
+    def _delivered(self) -> None:
+        with self._demand:
+            self._busy = False
+
     def stop(self, wait: bool = True) -> None:
         self.stop_event.set()
         self.go.set()
@@ -203,6 +240,8 @@ class _Reader:
         t_first = 0.0
         try:
             while not self.stop_event.is_set():
+                if self.on_demand and self.size is not None and not self._await_demand():
+                    return  # (the first frame is decoded at once: opening)
                 self.pulling_since = time.perf_counter()
                 try:
                     item = next(it)
@@ -229,6 +268,8 @@ class _Reader:
                         return
                     decoded_at = max(decoded_at, time.perf_counter())
                 self.dropped += self.channel.put(Frame(index, float(t), image, decoded_at), self.mode)
+                if self.on_demand:
+                    self._delivered()
                 index += 1
         except _Stalled:
             self.stalled = True
@@ -277,21 +318,24 @@ class FrameSource:
     """
 
     def __init__(self, produce: Callable[[], Iterator], *, kind: str, name: str, realtime: bool = False,
-                 live: bool = False, stall_timeout_s: float = 5.0):
+                 live: bool = False, stall_timeout_s: float = 5.0, read_ahead: int = READ_AHEAD):
         if not stall_timeout_s > 0:
             raise UsageError(f"stall timeout must be > 0 s, got {stall_timeout_s}")
+        if int(read_ahead) < 0:
+            raise UsageError(f"read_ahead must be >= 0 frames, got {read_ahead}")
         self.kind, self.name = kind, name
         self.realtime = bool(realtime) and not live
         self.stall_timeout_s = float(stall_timeout_s)
         self._stalled = False
         self._closed = False
-        self._r = _Reader(produce, name=name, realtime=self.realtime, live=live, stall_timeout_s=stall_timeout_s)
+        self._r = _Reader(produce, name=name, realtime=self.realtime, live=live, stall_timeout_s=stall_timeout_s,
+                          read_ahead=read_ahead)
         self._r.start()
 
     @classmethod
     def from_iterable(cls, frames: Iterable, *, fps: float = DEFAULT_FOLDER_FPS, kind: str = "file",
                       name: str = "<frames>", realtime: bool = False, live: bool = False,
-                      stall_timeout_s: float = 5.0) -> FrameSource:
+                      stall_timeout_s: float = 5.0, read_ahead: int = READ_AHEAD) -> FrameSource:
         """A source over ready-made frames (tests, in-memory clips, other decoders).
 
         Args:
@@ -311,7 +355,8 @@ class FrameSource:
                     raise UsageError(f"{name}: frame {i} must be uint8 (H, W, 3), got {image.dtype} {image.shape}")
                 yield float(t), np.ascontiguousarray(image)
 
-        return cls(produce, kind=kind, name=name, realtime=realtime, live=live, stall_timeout_s=stall_timeout_s)
+        return cls(produce, kind=kind, name=name, realtime=realtime, live=live, stall_timeout_s=stall_timeout_s,
+                   read_ahead=read_ahead)
 
     @property
     def fps(self) -> float:
@@ -336,11 +381,19 @@ class FrameSource:
     def __iter__(self) -> FrameSource:
         return self
 
+    def prefetch(self) -> None:
+        """Let a source read on demand (``read_ahead=0``) decode its next frame now, while the consumer works on
+        one whose time does not matter (the live loop, before a frame no prediction is due at); nothing for other
+        sources."""
+        if not self._closed:
+            self._r.ask()
+
     def __next__(self) -> Frame:
         if self._closed:
             raise StopIteration
         r = self._r
         r.go.set()
+        r.ask()
         while True:
             item = r.channel.get(_POLL_S)
             if item is _EMPTY:
@@ -392,7 +445,7 @@ class FrameSource:
 
 
 def open_source(source: str, *, topic: str | None = None, realtime: bool = False, fps: float | None = None,
-                stall_timeout_s: float = 5.0) -> FrameSource:
+                stall_timeout_s: float = 5.0, read_ahead: int = READ_AHEAD) -> FrameSource:
     """Open a frame source and decode its first frame.
 
     Args:
@@ -414,6 +467,8 @@ def open_source(source: str, *, topic: str | None = None, realtime: bool = False
             device for. Other sources take theirs from their timestamps.
         stall_timeout_s: seconds without a frame after which the stream counts as stalled and ends (and the
             connect / read timeout of network streams and devices).
+        read_ahead: frames a file, folder or bag read as fast as the consumer goes decodes ahead of it (0: one
+            when asked for; see the module's docstring).
 
     Returns:
         A :class:`FrameSource` (an iterator of :class:`Frame`; close it, or use it as a context manager).
@@ -438,7 +493,8 @@ def open_source(source: str, *, topic: str | None = None, realtime: bool = False
         raise UsageError(f"{source}: fps applies to a folder of images or a device; this {kind}'s rate comes from "
                          "its timestamps")
     live = kind in ("device", "url")
-    kw = dict(kind=kind, name=source, realtime=realtime and not live, live=live, stall_timeout_s=stall_timeout_s)
+    kw = dict(kind=kind, name=source, realtime=realtime and not live, live=live, stall_timeout_s=stall_timeout_s,
+              read_ahead=read_ahead)
     if kind == "folder":
         images = _folder_images(target)
         return FrameSource(lambda: _folder_frames(images, fps or DEFAULT_FOLDER_FPS), **kw)
@@ -453,7 +509,7 @@ def open_source(source: str, *, topic: str | None = None, realtime: bool = False
         container = _open_device(source, fps, stall_timeout_s)
     else:
         container = _open_url(source, stall_timeout_s)
-    return FrameSource(lambda: _av_frames(container, live=live), **kw)
+    return FrameSource(lambda: _av_frames(container, live=live, frame_threads=read_ahead > 0), **kw)
 
 
 def _classify(source: str) -> tuple[str, Path | str]:
@@ -536,12 +592,14 @@ def _with_video(container, name: str):
     return container
 
 
-def _av_frames(container, *, live: bool) -> Iterator:
+def _av_frames(container, *, live: bool, frame_threads: bool = True) -> Iterator:
     """Producer: decode a PyAV container's first video stream to ``(time_s, uint8 RGB)``.
 
     A file ends at its first demuxing or decoding failure (like :func:`endomotion.io.video.iter_frames`), and is
     reported truncated where it ends short of what its container promises; a live stream skips undecodable packets
-    (up to :data:`_LIVE_BAD_PACKETS` in a row). A read timeout is a stall.
+    (up to :data:`_LIVE_BAD_PACKETS` in a row). A read timeout is a stall. ``frame_threads``: FFmpeg may decode
+    a file's next frames in its threads while the consumer works (False: slice threads only, a frame is decoded
+    when it is asked for).
     """
     import av
 
@@ -549,7 +607,8 @@ def _av_frames(container, *, live: bool) -> Iterator:
 
     try:
         stream = container.streams.video[0]
-        stream.thread_type = "SLICE" if live else "AUTO"  # frame threads would delay a live frame by several
+        # frame threads would delay a live frame by several, and decode ahead of a consumer that asks for one
+        stream.thread_type = "AUTO" if frame_threads and not live else "SLICE"
         rate = stream.average_rate or stream.guessed_rate
         fps = float(rate) if rate else 25.0
         st = DecodeStatus()

@@ -1,10 +1,13 @@
-"""A predictor whose image branch runs on onnxruntime and whose history head stays in torch, for the live loop.
+"""A predictor run on onnxruntime as two graphs, its image branch and its history head, for the live loop.
 
 The image branch (the ResNet on the N stacked frames) is most of a prediction's cost and needs only the frames,
 so the live loop runs it while the estimator measures the newest motion, which the head needs
 (:meth:`~endomotion.prediction.model.MotionPredictor.image_features` / ``from_features``). Exported as one graph
-(``endomotion export``) the predictor must wait for that motion; exported as its image branch alone it need not.
-``live --backend onnxruntime`` with a ``.pt`` checkpoint builds this in memory (nothing is written).
+(``endomotion export``) the predictor must wait for that motion; exported as two it need not.
+
+``live --backend onnxruntime`` with a ``.pt`` checkpoint exports both on its first start, checks them against torch
+and caches them (:func:`cache_paths`); a later start reads them and builds no torch model at all (no torchvision
+import, ~3 s of a start on 2 cores).
 """
 
 from __future__ import annotations
@@ -15,23 +18,22 @@ from pathlib import Path
 import torch
 from torch import Tensor, nn
 
-from ..prediction.model import MotionPredictor
-
-__all__ = ["OnnxImageBranchPredictor", "cache_path"]
+__all__ = ["OnnxImageBranchPredictor", "cache_paths"]
 
 
-def cache_path(checkpoint: str | os.PathLike, input_size: tuple[int, int], opset: int = 17) -> Path:
-    """Where the image branch of ``checkpoint`` is cached: ``$XDG_CACHE_HOME/endomotion/live`` (default
-    ``~/.cache``), named by the checkpoint's sha256, the input size, the opset and the torch version."""
+def cache_paths(checkpoint: str | os.PathLike, input_size: tuple[int, int], opset: int = 17) -> tuple[Path, Path]:
+    """Where the image branch and the head of ``checkpoint`` are cached: ``$XDG_CACHE_HOME/endomotion/live``
+    (default ``~/.cache``), named by the checkpoint's sha256, the input size, the opset and the torch version."""
     from ..deploy.export import file_sha256
 
     root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "endomotion" / "live"
     tag = f"{file_sha256(checkpoint)[:16]}-{input_size[0]}x{input_size[1]}-op{opset}-torch{torch.__version__}"
-    return root / f"image_branch-{tag.replace('+', '_')}.onnx"
+    tag = tag.replace("+", "_")
+    return root / f"predictor-{tag}-branch.onnx", root / f"predictor-{tag}-head.onnx"
 
 
 class _ImageBranch(nn.Module):
-    def __init__(self, model: MotionPredictor):
+    def __init__(self, model):
         super().__init__()
         self.model = model
 
@@ -39,63 +41,131 @@ class _ImageBranch(nn.Module):
         return self.model.image_features(clip)
 
 
+class _Head(nn.Module):
+    def __init__(self, model, size: tuple[int, int]):
+        super().__init__()
+        self.model, self.size = model, size
+
+    def forward(self, features: Tensor, history: Tensor) -> Tensor:
+        return self.model.from_features(features, history, self.size)
+
+
 class OnnxImageBranchPredictor:
-    """``model``'s image branch as an onnxruntime session (exported here, batch axis dynamic, checked against
-    torch) and the rest of it in torch; calls like :class:`MotionPredictor` (``(clip, history) -> (B, M, 4, 2)``).
+    """A predictor as two onnxruntime sessions; calls like :class:`~endomotion.prediction.model.MotionPredictor`
+    (``(clip, history) -> (B, M, 4, 2)`` at the input size, and ``image_features`` / ``from_features``).
 
-    Args:
-        model: the torch predictor (eval mode). input_size: ``(H, W)`` it runs at. threads: onnxruntime
-            intra-op threads (default :func:`endomotion.deploy.default_threads`).
-        cache: a file for the exported graph: read if present (it is checked against torch all the same), else
-            written after the check. The export imports ``onnx`` and traces the model (~5 s on 2 cores).
+    Build it with :meth:`from_checkpoint`.
 
-    Raises:
-        EndomotionError: the exported branch differs from torch by more than 1e-3 (relative) on a test input.
+    Attributes:
+        recall, preview, history, residual, backbone_name: the predictor's (from its checkpoint's metadata).
+        input_size: ``(H, W)`` the graphs run at.
+        cached: the graphs were read from the cache (no torch model was built).
     """
 
-    def __init__(self, model: MotionPredictor, input_size: tuple[int, int], *, threads: int | None = None,
-                 opset: int = 17, cache: str | os.PathLike | None = None):
-        from ..deploy.runtime import _onnx_session
-        from ..errors import EndomotionError
-
-        self.model = model.eval()
-        self.recall, self.preview, self.history = model.recall, model.preview, model.history
-        self.residual, self.backbone_name = model.residual, model.backbone_name
+    def __init__(self, branch, head, meta: dict, input_size: tuple[int, int], *, cached: bool = False):
+        self.branch, self.head = branch, head
+        self.recall, self.preview = int(meta["recall"]), int(meta["preview"])
+        self.history, self.residual = bool(meta["history"]), meta.get("residual")
+        self.backbone_name = meta["backbone"]
         self.input_size = tuple(int(v) for v in input_size)
-        g = torch.Generator().manual_seed(0)
-        graph = Path(cache).read_bytes() if cache is not None and Path(cache).is_file() else None
-        if graph is None:
-            graph = self._export(torch.rand(1, self.recall, 3, *self.input_size, generator=g), opset)
-        self.session = _onnx_session(graph, threads)
-        check = torch.rand(2, self.recall, 3, *self.input_size, generator=g)
-        with torch.no_grad():
-            want = self.model.image_features(check)
-        got = self.image_features(check)
-        err = float((got - want).abs().max() / want.abs().max().clamp(min=1e-6))
-        if not err <= 1e-3:
-            raise EndomotionError(f"the onnxruntime image branch differs from torch by {err:.3g} (relative)")
-        if cache is not None and not Path(cache).is_file():  # checked: keep it for the next start (best effort)
-            try:
-                from ..io.atomic import atomic_write_bytes
+        self.cached = cached
 
-                atomic_write_bytes(cache, graph)
+    @classmethod
+    def from_checkpoint(cls, checkpoint: str | os.PathLike, input_size: tuple[int, int] | None = None, *,
+                        threads: int | None = None, opset: int = 17, cache: bool = True,
+                        device: str = "cpu") -> tuple[OnnxImageBranchPredictor, dict]:
+        """``(predictor, meta)`` of a ``.pt`` checkpoint.
+
+        Args:
+            input_size: ``(H, W)`` (default the checkpoint's ``input_size``).
+            threads: onnxruntime intra-op threads per session (default
+                :func:`endomotion.deploy.runtime.default_threads`).
+            cache: read the graphs from :func:`cache_paths` when both are there; else export them (``onnx`` import
+                and a trace, ~3-5 s on 2 cores), check them against torch and write them there (best effort).
+
+        Raises:
+            CheckpointError: not a predictor checkpoint. EndomotionError: an export that differs from torch by more
+                than 1e-3 (relative) on a test input.
+        """
+        from .. import WORK_SIZE
+        from ..deploy.runtime import _check_cpu, _onnx_session
+        from ..prediction.checkpoint import read_predictor
+
+        _check_cpu(device, "predictor")
+        _, meta = read_predictor(checkpoint)
+        size = tuple(int(v) for v in (input_size or meta.get("input_size", WORK_SIZE)))
+        paths = cache_paths(checkpoint, size, opset) if cache else None
+        history = bool(meta["history"])
+        if paths is not None and paths[0].is_file() and (paths[1].is_file() or not history):
+            head = _onnx_session(paths[1], 1) if history else None
+            return cls(_onnx_session(paths[0], threads), head, meta, size, cached=True), meta
+        graphs = _export_checked(checkpoint, size, opset, threads)
+        if paths is not None:
+            from ..io.atomic import atomic_write_bytes
+
+            try:  # checked: kept for the next start
+                for path, graph in zip(paths, graphs):
+                    if graph is not None:
+                        atomic_write_bytes(path, graph)
             except OSError:
                 pass
-
-    def _export(self, example: Tensor, opset: int) -> bytes:
-        from ..deploy.export import _onnx_bytes
-
-        return _onnx_bytes(_ImageBranch(self.model).eval(), (example,), ["clip"], "predictor", opset,
-                           output="features")
+        branch = _onnx_session(graphs[0], threads)
+        head = _onnx_session(graphs[1], 1) if history else None
+        return cls(branch, head, meta, size), meta
 
     def image_features(self, clip: Tensor) -> Tensor:
         """``(B, N, 3, H, W)`` -> ``(B, F)`` on onnxruntime (releases the GIL while it runs)."""
-        out = self.session.run(["features"], {"clip": clip.detach().to("cpu", torch.float32).contiguous().numpy()})
+        out = self.branch.run(["features"], {"clip": clip.detach().to("cpu", torch.float32).contiguous().numpy()})
         return torch.from_numpy(out[0])
 
     def from_features(self, features: Tensor, history: Tensor | None, size: tuple[int, int]) -> Tensor:
-        with torch.inference_mode():
-            return self.model.from_features(features, history, size)
+        """The head: ``(B, F)`` and the history ``(B, N - 1, 4, 2)`` (px at the input size) -> ``(B, M, 4, 2)``."""
+        b = features.shape[0]
+        if tuple(size) != self.input_size:
+            raise ValueError(f"this predictor's graphs run at {self.input_size}, got {tuple(size)}")
+        if not self.history:
+            if history is not None:
+                raise ValueError("this predictor takes no motion history (it was built with history=False)")
+            return features.view(b, self.preview, 4, 2)
+        if history is None or tuple(history.shape) != (b, self.recall - 1, 4, 2):
+            got = None if history is None else tuple(history.shape)
+            raise ValueError(f"history must be (B, {self.recall - 1}, 4, 2) recall motions, got {got}")
+        feed = {"features": features.detach().to("cpu", torch.float32).contiguous().numpy(),
+                "history": history.detach().to("cpu", torch.float32).contiguous().numpy()}
+        return torch.from_numpy(self.head.run(["duv"], feed)[0])
 
     def __call__(self, clip: Tensor, history: Tensor | None = None) -> Tensor:
         return self.from_features(self.image_features(clip), history, (clip.shape[-2], clip.shape[-1]))
+
+
+def _export_checked(checkpoint, size: tuple[int, int], opset: int, threads: int | None) -> tuple[bytes, bytes | None]:
+    """The branch's and the head's ONNX graphs (the head None without history), each checked against torch."""
+    from ..deploy.export import _onnx_bytes
+    from ..deploy.runtime import _onnx_session
+    from ..errors import EndomotionError
+    from ..prediction.checkpoint import load_predictor
+
+    model, _ = load_predictor(checkpoint, "cpu")
+    g = torch.Generator().manual_seed(0)
+    clip = torch.rand(1, model.recall, 3, *size, generator=g)
+    branch = _onnx_bytes(_ImageBranch(model).eval(), (clip,), ["clip"], "predictor", opset, output="features")
+    check = torch.rand(2, model.recall, 3, *size, generator=g)
+    with torch.no_grad():
+        want = model.image_features(check)
+    got = torch.from_numpy(_onnx_session(branch, threads).run(["features"], {"clip": check.numpy()})[0])
+    err = float((got - want).abs().max() / want.abs().max().clamp(min=1e-6))
+    if not err <= 1e-3:
+        raise EndomotionError(f"the onnxruntime image branch differs from torch by {err:.3g} (relative)")
+    if not model.history:
+        return branch, None
+    hist = torch.randn(1, model.recall - 1, 4, 2, generator=g) * 3
+    head = _onnx_bytes(_Head(model, size).eval(), (want[:1], hist), ["features", "history"], "predictor", opset)
+    hist2 = torch.randn(2, model.recall - 1, 4, 2, generator=g) * 3
+    with torch.no_grad():
+        want2 = model.from_features(want, hist2, size)
+    got2 = torch.from_numpy(_onnx_session(head, 1).run(["duv"], {"features": want.numpy(),
+                                                                  "history": hist2.numpy()})[0])
+    err = float((got2 - want2).abs().max() / want2.abs().max().clamp(min=1e-6))
+    if not err <= 1e-3:
+        raise EndomotionError(f"the onnxruntime predictor head differs from torch by {err:.3g} (relative)")
+    return branch, head

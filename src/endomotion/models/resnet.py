@@ -10,9 +10,13 @@ new first convolution and ``N(0, fc_init_std)`` weights with zero bias for the l
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import torch
-import torchvision
 from torch import Tensor, nn
+
+if TYPE_CHECKING:
+    import torchvision
 
 __all__ = [
     "BACKBONES",
@@ -89,6 +93,8 @@ def resnet_backbone(name: str, in_channels: int, outputs: int | None, *,
         raise ValueError(f"unknown backbone {name!r} (choose from {', '.join(BACKBONES)})")
     if int(in_channels) < 1 or (outputs is not None and int(outputs) < 1):
         raise ValueError(f"in_channels and outputs must be >= 1, got {in_channels} and {outputs}")
+    import torchvision  # here: importing it costs ~3 s (torch._dynamo), which a live start without a build skips
+
     net = getattr(torchvision.models, name)(weights=None)
     old = net.conv1
     net.conv1 = nn.Conv2d(int(in_channels), old.out_channels, kernel_size=old.kernel_size, stride=old.stride,

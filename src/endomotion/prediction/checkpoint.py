@@ -14,7 +14,7 @@ from ..errors import CheckpointError
 from ..models import checkpoint as ck
 from .model import BACKBONES, MotionPredictor
 
-__all__ = ["save_predictor", "load_predictor", "FORMAT"]
+__all__ = ["save_predictor", "load_predictor", "read_predictor", "FORMAT"]
 
 FORMAT = ck.CHECKPOINT_KINDS["predictor"].format
 RESOLUTION = "240x320"  # the resolution of the motions a predictor answers in (predict)
@@ -40,6 +40,19 @@ def load_predictor(path: str | os.PathLike, device: str | torch.device = "cpu") 
             convention, a missing or bad field, weights that do not fit (one line naming file and field).
     """
     p = Path(path)
+    sd, meta = read_predictor(p)
+    model = MotionPredictor(meta["backbone"], meta["recall"], meta["preview"], history=meta["history"],
+                            residual=meta["residual"])
+    what = (f"MotionPredictor({meta['backbone']}, recall={meta['recall']}, preview={meta['preview']}, "
+            f"history={meta['history']}, residual={meta['residual']})")
+    ck.load_state_dict_checked(model, sd, p, what)
+    return model.to(device).eval(), meta
+
+
+def read_predictor(path: str | os.PathLike) -> tuple[dict, dict]:
+    """``(state_dict, meta)`` of a predictor checkpoint, its metadata checked, without building the model (a live
+    start from cached exported graphs: :mod:`endomotion.live.split`). Raises as :func:`load_predictor`."""
+    p = Path(path)
     sd, meta = ck.read_checkpoint(p, "predictor")
     meta.setdefault("resolution", RESOLUTION)
     meta["history"] = bool(meta.get("history", False))
@@ -54,9 +67,4 @@ def load_predictor(path: str | os.PathLike, device: str | torch.device = "cpu") 
     for field in ("recall", "preview"):
         if not isinstance(meta.get(field), int) or isinstance(meta.get(field), bool):
             raise CheckpointError(f"{p}: field 'meta.{field}' is {meta.get(field)!r}, expected an integer")
-    model = MotionPredictor(meta["backbone"], meta["recall"], meta["preview"], history=meta["history"],
-                            residual=meta["residual"])
-    what = (f"MotionPredictor({meta['backbone']}, recall={meta['recall']}, preview={meta['preview']}, "
-            f"history={meta['history']}, residual={meta['residual']})")
-    ck.load_state_dict_checked(model, sd, p, what)
-    return model.to(device).eval(), meta
+    return sd, meta

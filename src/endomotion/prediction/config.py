@@ -60,6 +60,10 @@ class PredictorTrainConfig:
     weight_decay: float = 0.0
     milestones: list[int] = field(default_factory=lambda: [50, 75])  # MultiStepLR epochs
     gamma: float = 0.5                         # MultiStepLR factor
+    # exponential moving average of the weights (Lightning's EMAWeightAveraging): validation, the best checkpoint
+    # and predictor.pt hold the average; null: off. ema_start_epoch: the average starts at this epoch
+    ema_decay: float | None = None
+    ema_start_epoch: int = 0
     # augmentation
     geometric: GeometricConfig = field(default_factory=GeometricConfig)
     photometric: PhotometricConfig = field(default_factory=PhotometricConfig)
@@ -94,6 +98,10 @@ class PredictorTrainConfig:
             raise ConfigError(f"recall N must be >= 4 (Taylor O(2) needs three past motions), got {self.recall}")
         if self.preview < 1 or self.dn < 1 or self.dc < 1:
             raise ConfigError("preview, dn and dc must be >= 1")
+        if self.ema_decay is not None and not (isinstance(self.ema_decay, (int, float)) and 0.0 < self.ema_decay < 1.0):
+            raise ConfigError(f"ema_decay must be in (0, 1) or null (off), got {self.ema_decay!r}")
+        if int(self.ema_start_epoch) < 0:
+            raise ConfigError(f"ema_start_epoch must be >= 0, got {self.ema_start_epoch}")
         if self.optimizer not in ("adam", "adamw"):
             raise ConfigError(f"optimizer must be adam or adamw, got {self.optimizer!r}")
         thr = self.max_target_err_px

@@ -127,7 +127,8 @@ def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: Pr
     trainer = L.Trainer(
         max_epochs=cfg.epochs, accelerator=cfg.accelerator, devices=cfg.devices, num_nodes=cfg.num_nodes,
         strategy=cfg.strategy, precision=resolve_precision(cfg.precision, cfg.accelerator),
-        callbacks=[best, last, LearningRateMonitor("epoch")], logger=loggers, deterministic=cfg.deterministic,
+        callbacks=[*_averaging(cfg), best, last, LearningRateMonitor("epoch")], logger=loggers,
+        deterministic=cfg.deterministic,
         limit_train_batches=cfg.limit_train_batches, limit_val_batches=cfg.limit_val_batches,
         check_val_every_n_epoch=cfg.val_every,
         reload_dataloaders_every_n_epochs=1,  # per-epoch seeded samplers: exact resume
@@ -148,3 +149,12 @@ def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: Pr
                 **module.model.init_source}  # init, init_weights (the file's name), init_sha256
         save_predictor(out / "predictor.pt", module.model, meta)
     return out
+
+
+def _averaging(cfg) -> list:
+    """The weight average's callback (``cfg.ema_decay``), before the checkpoints so they save the average."""
+    if cfg.ema_decay is None:
+        return []
+    from lightning.pytorch.callbacks import EMAWeightAveraging
+
+    return [EMAWeightAveraging(decay=float(cfg.ema_decay), update_starting_at_epoch=int(cfg.ema_start_epoch))]
