@@ -29,6 +29,19 @@ class TestTrain:
         keys = set().union(*rows)
         assert {"val/mpd", "val/taylor_o1", "val/taylor_o2"} <= keys
 
+    def test_weight_average_is_what_is_saved(self, pred_db, tmp_path):
+        """``ema_decay``: the checkpoints and predictor.pt hold the weights' moving average, not the last step's."""
+        run = train_predictor(pred_db, pred_db / "truth.parquet",
+                              cfg(tmp_path, limit_train_batches=3, limit_val_batches=1, ema_decay=0.5))
+        last = torch.load(run / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)
+        avg, current = last["state_dict"], last["current_model_state"]
+        key = next(k for k in avg if k.endswith("net.conv1.weight"))
+        assert not torch.equal(avg[key], current[key])
+        model, _ = load_predictor(run / "predictor.pt")
+        assert torch.equal(model.net.conv1.weight, avg[key])
+        with pytest.raises(ConfigError, match="ema_decay"):
+            train_predictor(pred_db, pred_db / "truth.parquet", cfg(tmp_path / "x", ema_decay=1.0))
+
     @pytest.mark.parametrize("augment", [False, True], ids=["plain", "augmented"])
     def test_resume_gives_same_result(self, pred_db, tmp_path, augment):
         """Killed after an epoch and rerun: the same weights as one run (augmentation drawn per step, both kinds)."""
