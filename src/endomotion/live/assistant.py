@@ -611,7 +611,7 @@ class Assistant:
             source, "__fspath__") else source
         try:
             # a paced source (realtime, a device, a stream) hands over each frame when it is due: the latency runs
-            # from its decoding; a file read as fast as possible is decoded ahead into a queue: from its hand-over
+            # from its decoding; a file read as fast as possible is decoded on demand: from its hand-over
             paced = bool(getattr(frames, "realtime", False)) or getattr(frames, "kind", None) in ("device", "url")
             prefetch = getattr(frames, "prefetch", None)
             for n, item in enumerate(frames):
