@@ -267,9 +267,9 @@ class _Reader:
                     if self.stop_event.wait(max(0.0, due - time.perf_counter())):
                         return
                     decoded_at = max(decoded_at, time.perf_counter())
-                self.dropped += self.channel.put(Frame(index, float(t), image, decoded_at), self.mode)
-                if self.on_demand:
+                if self.on_demand:  # before the hand-over: a consumer that asks once it is queued must be heard
                     self._delivered()
+                self.dropped += self.channel.put(Frame(index, float(t), image, decoded_at), self.mode)
                 index += 1
         except _Stalled:
             self.stalled = True
@@ -397,6 +397,7 @@ class FrameSource:
         while True:
             item = r.channel.get(_POLL_S)
             if item is _EMPTY:
+                r.ask()  # (on demand: asked again, should the first request have crossed the reader's last hand-over)
                 if r.stalled_now():
                     self._stalled = True
                     self._finish(wait=False)
