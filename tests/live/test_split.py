@@ -35,7 +35,7 @@ def test_export_then_cached_start(tmp_path, monkeypatch, history):
     def no_model(*a, **k):
         raise AssertionError("a cached start builds no torch model")
 
-    monkeypatch.setattr(pc, "load_predictor", no_model)
+    monkeypatch.setattr(pc, "build_predictor", no_model)
     second, _ = OnnxImageBranchPredictor.from_checkpoint(ck, threads=1)
     assert second.cached and (second.recall, second.history) == (4, history)
     for p in (first, second):

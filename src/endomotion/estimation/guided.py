@@ -375,10 +375,11 @@ class GuidedEstimator:
     def estimate(self, img_t: Tensor, img_tn: Tensor) -> EstimatorOutput:
         """Motion from ``img_t`` to ``img_tn`` (``(B, 3, H, W)`` float in [0, 1]), with ``err_px`` ``(B,)``."""
         check_pair(img_t, img_tn)
-        return self.estimate_gray(gray_uint8(img_t), gray_uint8(img_tn), images=lambda: (img_t, img_tn))
+        return self.estimate_gray(gray_uint8(img_t), gray_uint8(img_tn), images=lambda: (img_t, img_tn),
+                                  device=img_t.device)
 
     def estimate_gray(self, ga: np.ndarray, gb: np.ndarray, *, corners: list | None = None,
-                      images=None) -> EstimatorOutput:
+                      images=None, device: torch.device | str = "cpu") -> EstimatorOutput:
         """:meth:`estimate` from the frames' gray levels: ``(B, H, W)`` uint8 (:func:`gray_uint8` of the
         images, so the same answer).
 
@@ -386,9 +387,10 @@ class GuidedEstimator:
             corners: per pair, frame ``t``'s :meth:`corners` (computed ahead; None: here).
             images: ``() -> (img_t, img_tn)``, the ``(B, 3, H, W)`` float images for the network (called only for
                 the pairs that need it; None with ``network="never"``).
+            device: where the output goes (the images' device).
 
         Returns:
-            :class:`~endomotion.estimation.base.EstimatorOutput` on the CPU (on the images' device when given).
+            :class:`~endomotion.estimation.base.EstimatorOutput` on ``device``.
         """
         B = int(ga.shape[0])
         if ga.shape != gb.shape or ga.ndim != 3 or ga.dtype != np.uint8 or gb.dtype != np.uint8:
@@ -424,12 +426,11 @@ class GuidedEstimator:
                     need.append(b)
                 else:
                     answers[b] = _answer(c)
-        device = torch.device("cpu")
+        device = torch.device(device)
         if need:
             if images is None:
                 raise ValueError(f"network={self.network!r} needs the images of the pairs the tracks leave ambiguous")
             img_t, img_tn = images()
-            device = img_t.device
             idx = torch.tensor(need, device=device)
             net = self.prior.estimate(img_t.index_select(0, idx), img_tn.index_select(0, idx))
             duv_net = net.duv.detach().to("cpu", torch.float32)
@@ -441,8 +442,6 @@ class GuidedEstimator:
         self.last_inliers = [a[3] for a in answers]
         net_set = set(need)
         self.last_network = [b in net_set for b in range(B)]
-        if images is not None and not need:
-            device = images()[0].device
         if B == 0:
             z = torch.zeros((0, 4, 2), device=device)
             return EstimatorOutput(duv=z, valid=torch.zeros(0, dtype=torch.bool, device=device),

@@ -72,6 +72,14 @@ class LazyEstimator:
         self.__dict__.update(state)
 
 
+def _weights_file(weights: str | Path | None) -> Path:
+    """The deep network's weights file (default the shipped one); a missing file is a one-line error."""
+    path = Path(weights) if weights else default_estimator_path()
+    if not path.is_file():
+        raise EndomotionError(f"{path}: no such estimator weights file")
+    return path
+
+
 def make_estimator(name: str, *, weights: str | Path | None = None, device: str = "cpu", **kw) -> Estimator:
     """An :class:`~endomotion.estimation.base.Estimator` by name.
 
@@ -92,19 +100,16 @@ def make_estimator(name: str, *, weights: str | Path | None = None, device: str 
     if name == "guided_fast":
         from .guided import GuidedEstimator
 
-        path = Path(weights) if weights else default_estimator_path()
-        if not path.is_file():
-            raise EndomotionError(f"{path}: no such estimator weights file")
-        # it never runs its network: built when something asks for it (a fingerprint), not at every live start
-        est = GuidedEstimator(LazyEstimator("deep", weights=weights, device=device, **kw), **GUIDED_FAST)
+        # it never runs its network: built when something asks for it (a fingerprint), not at every live start;
+        # a missing weights file is still an error now
+        est = GuidedEstimator(LazyEstimator("deep", weights=_weights_file(weights), device=device, **kw),
+                              **GUIDED_FAST)
         est.name = "guided_fast"
         return est
     if name == "deep":
         from .deep import is_torchscript_file, load_authors_torchscript, load_estimator
 
-        path = Path(weights) if weights else default_estimator_path()
-        if not path.is_file():
-            raise EndomotionError(f"{path}: no such estimator weights file")
+        path = _weights_file(weights)
         if is_torchscript_file(path):
             kw.pop("amp", None)  # the authors' model runs in float32
             return load_authors_torchscript(path, device=device, **{k: v for k, v in kw.items() if v is not None})

@@ -468,11 +468,12 @@ class Assistant:
         features = self._features_async(recall) if due else None
         a = m - self.dn
         pair = a >= 0 and a in self._crops and self.needs_pair(a)
-        if self._by_gray and (pair or self.needs_pair(m)):
+        first = self._by_gray and self.needs_pair(m)  # m is a coming pair's first frame
+        if self._by_gray and (pair or first):
             self._gray[m] = gray_of(crop)
         if pair:
             self._estimate(a, m)
-        if self._by_gray and self.needs_pair(m):
+        if first:
             self._pending.append(m)
         if due:
             return self._predict(m, start, recall, features)

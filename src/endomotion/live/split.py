@@ -89,17 +89,17 @@ class OnnxImageBranchPredictor:
         """
         from .. import WORK_SIZE
         from ..deploy.runtime import _check_cpu, _onnx_session
-        from ..prediction.checkpoint import read_predictor
+        from ..prediction.checkpoint import build_predictor, read_predictor
 
         _check_cpu(device, "predictor")
-        _, meta = read_predictor(checkpoint)
+        sd, meta = read_predictor(checkpoint)
         size = tuple(int(v) for v in (input_size or meta.get("input_size", WORK_SIZE)))
         paths = cache_paths(checkpoint, size, opset) if cache else None
         history = bool(meta["history"])
         if paths is not None and paths[0].is_file() and (paths[1].is_file() or not history):
             head = _onnx_session(paths[1], 1) if history else None
             return cls(_onnx_session(paths[0], threads), head, meta, size, cached=True), meta
-        graphs = _export_checked(checkpoint, size, opset, threads)
+        graphs = _export_checked(build_predictor(sd, meta, checkpoint).eval(), size, opset, threads)
         if paths is not None:
             from ..io.atomic import atomic_write_bytes
 
@@ -138,14 +138,19 @@ class OnnxImageBranchPredictor:
         return self.from_features(self.image_features(clip), history, (clip.shape[-2], clip.shape[-1]))
 
 
-def _export_checked(checkpoint, size: tuple[int, int], opset: int, threads: int | None) -> tuple[bytes, bytes | None]:
-    """The branch's and the head's ONNX graphs (the head None without history), each checked against torch."""
+def _relative_error(got: Tensor, want: Tensor, what: str) -> None:
+    from ..errors import EndomotionError
+
+    err = float((got - want).abs().max() / want.abs().max().clamp(min=1e-6))
+    if not err <= 1e-3:
+        raise EndomotionError(f"the onnxruntime {what} differs from torch by {err:.3g} (relative)")
+
+
+def _export_checked(model, size: tuple[int, int], opset: int, threads: int | None) -> tuple[bytes, bytes | None]:
+    """``model``'s branch and head as ONNX graphs (the head None without history), each checked against torch."""
     from ..deploy.export import _onnx_bytes
     from ..deploy.runtime import _onnx_session
-    from ..errors import EndomotionError
-    from ..prediction.checkpoint import load_predictor
 
-    model, _ = load_predictor(checkpoint, "cpu")
     g = torch.Generator().manual_seed(0)
     clip = torch.rand(1, model.recall, 3, *size, generator=g)
     branch = _onnx_bytes(_ImageBranch(model).eval(), (clip,), ["clip"], "predictor", opset, output="features")
@@ -153,9 +158,7 @@ def _export_checked(checkpoint, size: tuple[int, int], opset: int, threads: int 
     with torch.no_grad():
         want = model.image_features(check)
     got = torch.from_numpy(_onnx_session(branch, threads).run(["features"], {"clip": check.numpy()})[0])
-    err = float((got - want).abs().max() / want.abs().max().clamp(min=1e-6))
-    if not err <= 1e-3:
-        raise EndomotionError(f"the onnxruntime image branch differs from torch by {err:.3g} (relative)")
+    _relative_error(got, want, "image branch")
     if not model.history:
         return branch, None
     hist = torch.randn(1, model.recall - 1, 4, 2, generator=g) * 3
@@ -163,9 +166,6 @@ def _export_checked(checkpoint, size: tuple[int, int], opset: int, threads: int 
     hist2 = torch.randn(2, model.recall - 1, 4, 2, generator=g) * 3
     with torch.no_grad():
         want2 = model.from_features(want, hist2, size)
-    got2 = torch.from_numpy(_onnx_session(head, 1).run(["duv"], {"features": want.numpy(),
-                                                                  "history": hist2.numpy()})[0])
-    err = float((got2 - want2).abs().max() / want2.abs().max().clamp(min=1e-6))
-    if not err <= 1e-3:
-        raise EndomotionError(f"the onnxruntime predictor head differs from torch by {err:.3g} (relative)")
+    got2 = _onnx_session(head, 1).run(["duv"], {"features": want.numpy(), "history": hist2.numpy()})[0]
+    _relative_error(torch.from_numpy(got2), want2, "predictor head")
     return branch, head

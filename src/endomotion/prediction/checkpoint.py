@@ -14,7 +14,7 @@ from ..errors import CheckpointError
 from ..models import checkpoint as ck
 from .model import BACKBONES, MotionPredictor
 
-__all__ = ["save_predictor", "load_predictor", "read_predictor", "FORMAT"]
+__all__ = ["save_predictor", "load_predictor", "read_predictor", "build_predictor", "FORMAT"]
 
 FORMAT = ck.CHECKPOINT_KINDS["predictor"].format
 RESOLUTION = "240x320"  # the resolution of the motions a predictor answers in (predict)
@@ -39,14 +39,18 @@ def load_predictor(path: str | os.PathLike, device: str | torch.device = "cpu") 
         CheckpointError: missing file, not a checkpoint, another model's checkpoint, another version or
             convention, a missing or bad field, weights that do not fit (one line naming file and field).
     """
-    p = Path(path)
-    sd, meta = read_predictor(p)
+    sd, meta = read_predictor(path)
+    return build_predictor(sd, meta, path).to(device).eval(), meta
+
+
+def build_predictor(state_dict: dict, meta: dict, path: str | os.PathLike) -> MotionPredictor:
+    """The model of :func:`read_predictor`'s ``(state_dict, meta)`` of ``path`` (named in errors), on the CPU."""
     model = MotionPredictor(meta["backbone"], meta["recall"], meta["preview"], history=meta["history"],
                             residual=meta["residual"])
     what = (f"MotionPredictor({meta['backbone']}, recall={meta['recall']}, preview={meta['preview']}, "
             f"history={meta['history']}, residual={meta['residual']})")
-    ck.load_state_dict_checked(model, sd, p, what)
-    return model.to(device).eval(), meta
+    ck.load_state_dict_checked(model, state_dict, Path(path), what)
+    return model
 
 
 def read_predictor(path: str | os.PathLike) -> tuple[dict, dict]:
