@@ -66,7 +66,7 @@ class DemoConfig:
 
     train_videos: int = 4
     val_videos: int = 1
-    test_videos: int = 2
+    test_videos: int = 4
     seconds: float = 16.0
     size: tuple[int, int] = (360, 640)  # synthetic source frames (H, W)
     fps: float = 25.0

@@ -5,6 +5,7 @@ import pytest
 import torch
 
 from endomotion.data.sequences import (
+    ResizedFrames,
     SequenceDataset,
     SequenceIndex,
     SequenceSpec,
@@ -82,6 +83,22 @@ class TestSpecAndIndex:
         assert torch.equal(item["pairs"], full[10:15])
         assert "clip" not in item
 
+
+    def test_frame_cache_gives_the_same_items(self, db):
+        store = FrameStore(db)
+        idx = SequenceIndex.build(store, ["a", "b"], SequenceSpec()).shifted(2)
+        cache = ResizedFrames.build(store, ["a", "b"], (48, 64), chunk=7)  # chunks that do not divide a video
+        assert cache.frames["a"].shape == (120, 48, 64, 3) and cache.frames["b"].shape == (90, 48, 64, 3)
+        assert cache.nbytes == ResizedFrames.bytes_needed(store, ["a", "b"], (48, 64)) == 210 * 48 * 64 * 3
+        plain = SequenceDataset(db, idx, input_size=(48, 64), pair_range=(12, 14))
+        cached = SequenceDataset(db, idx, input_size=(48, 64), pair_range=(12, 14), cache=cache)
+        for i in (0, len(idx) - 1, 7):
+            a, b = plain[i], cached[i]
+            assert a.keys() == b.keys()
+            for k in ("recall", "pairs", "frames"):
+                assert torch.equal(a[k], b[k]), k
+        with pytest.raises(UsageError, match="frame cache"):
+            SequenceDataset(db, idx, input_size=(60, 80), cache=cache)
 
 class TestAnchors:
     def test_aligned_with_predicted_step(self, db):

@@ -79,3 +79,30 @@ def test_datamodule_masks_the_sequences_of_large_err_px_pairs(pred_db):
         assert torch.equal(torch.isnan(batch["pair_err"]), frames == 0)
     assert valid[None].all() and poor.any() and not poor.all()
     assert torch.equal(valid[1.0], ~poor)
+
+
+def test_datamodule_frame_cache_when_it_fits(pred_db):
+    """The train and val frames at the input size are decoded once when they fit frame_cache_mb (the loaders'
+    datasets share that cache and give the items of the uncached datasets); 0 turns it off."""
+    import torch
+
+    from endomotion.prediction.config import PredictorTrainConfig
+    from endomotion.prediction.data import SequenceDataModule
+
+    from ..conftest import TINY
+
+    c = PredictorTrainConfig(**{**TINY, "targets": "truth"})
+    dm = SequenceDataModule(pred_db, pred_db / "truth.parquet", c)
+    cache = dm.frame_cache()
+    assert cache is not None and sorted(cache.frames) == sorted(dm.train_videos + dm.val_videos)
+    assert cache.size == tuple(c.input_size) and dm.frame_cache() is cache
+    ds = dm.val_dataloader().dataset
+    assert ds.cache is cache
+    off = SequenceDataModule(pred_db, pred_db / "truth.parquet", PredictorTrainConfig(**{**TINY, "targets": "truth",
+                                                                                         "frame_cache_mb": 0}))
+    plain = off.val_dataloader().dataset
+    assert off.frame_cache() is None and plain.cache is None
+    for i in (0, len(ds) - 1):
+        a, b = ds[i], plain[i]
+        assert torch.equal(a["recall"], b["recall"]) and torch.equal(a["frames"], b["frames"])
+        torch.testing.assert_close(a["pair_duv"], b["pair_duv"], rtol=0, atol=0, equal_nan=True)

@@ -55,6 +55,21 @@ class TestTrain:
         for k, v in a["state_dict"].items():
             torch.testing.assert_close(v, b["state_dict"][k], atol=1e-5, rtol=1e-4)
 
+    def test_checkpoint_every_saves_the_end_and_resumes_from_it(self, pred_db, tmp_path):
+        """``checkpoint_every=2``: a 1-epoch run still leaves last.ckpt (its end), and extended to 3 epochs from it,
+        the same weights as 3 epochs in one go."""
+        base = dict(augment=False, limit_train_batches=2, limit_val_batches=1, random_offset=False, checkpoint_every=2)
+        straight = train_predictor(pred_db, pred_db / "truth.parquet", cfg(tmp_path / "a", epochs=3, **base))
+        short = train_predictor(pred_db, pred_db / "truth.parquet", cfg(tmp_path / "b", epochs=1, **base))
+        assert (short / "checkpoints" / "last.ckpt").is_file() and (short / "predictor.pt").is_file()
+        resumed = train_predictor(pred_db, pred_db / "truth.parquet", cfg(tmp_path / "b", epochs=3, **base))
+        a = torch.load(straight / "checkpoints" / "last.ckpt", weights_only=True)
+        b = torch.load(resumed / "checkpoints" / "last.ckpt", weights_only=True)
+        for k, v in a["state_dict"].items():
+            torch.testing.assert_close(v, b["state_dict"][k], atol=1e-5, rtol=1e-4)
+        with pytest.raises(ConfigError, match="checkpoint_every"):
+            train_predictor(pred_db, pred_db / "truth.parquet", cfg(tmp_path / "c", checkpoint_every=0))
+
     def test_ddp_two_cpu_processes(self, pred_db, tmp_path):
         run = train_predictor(pred_db, pred_db / "truth.parquet",
                               cfg(tmp_path, devices=2, strategy="ddp_spawn", limit_train_batches=2, limit_val_batches=1))

@@ -26,8 +26,8 @@ from ..io.frames import frames_to_tensor
 from ..io.motion_table import MotionTable
 from ..io.store import FrameStore
 
-__all__ = ["SequenceSpec", "SequenceIndex", "SequenceDataset", "resize_frames", "sigma_from_table", "anchor_mask",
-           "make_sampler", "SAMPLERS"]
+__all__ = ["SequenceSpec", "SequenceIndex", "SequenceDataset", "ResizedFrames", "resize_frames", "sigma_from_table",
+           "anchor_mask", "make_sampler", "SAMPLERS"]
 
 SAMPLERS = ("anchors", "weighted", "uniform")
 
@@ -159,6 +159,49 @@ def resize_frames(frames: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return np.stack([cv2.resize(f, (int(size[1]), int(size[0])), interpolation=cv2.INTER_AREA) for f in frames])
 
 
+class ResizedFrames:
+    """Every frame of some videos of a store, decoded and resized once (:func:`resize_frames`) and held in memory:
+    ``frames[video]`` is uint8 ``(T, h, w, 3)``.
+
+    A training run reads each frame many times (the demo: each train frame ~35 times in 36 epochs); at a small
+    input size the JPEG decoding and the resampling were ~40 % of a training step's CPU time on 2 cores. Built in
+    the main process, the arrays reach forked DataLoader workers without a copy. The bytes are those of
+    :meth:`SequenceDataset.__getitem__` without the cache (tested)."""
+
+    def __init__(self, frames: dict[str, np.ndarray], size: tuple[int, int]):
+        self.frames = frames
+        self.size = (int(size[0]), int(size[1]))
+
+    @property
+    def nbytes(self) -> int:
+        return sum(a.nbytes for a in self.frames.values())
+
+    @staticmethod
+    def bytes_needed(store: FrameStore, videos, size: tuple[int, int]) -> int:
+        """Memory the frames of ``videos`` at ``size`` (H, W) take."""
+        return sum(store.entries[v].frames for v in videos) * int(size[0]) * int(size[1]) * 3
+
+    @classmethod
+    def build(cls, store: FrameStore, videos, size: tuple[int, int], *, chunk: int = 64,
+              progress=None) -> ResizedFrames:
+        """Decode and resize all frames of ``videos`` (in chunks of ``chunk`` frames: the full-size frames of a
+        chunk are the only other memory); ``progress``: a :class:`~endomotion.utils.progress.Progress`."""
+        videos = list(dict.fromkeys(videos))
+        total = sum(store.entries[v].frames for v in videos)
+        task = progress.task(f"frames at {size[0]}x{size[1]}", total=total) if progress is not None else None
+        out = {}
+        for v in videos:
+            n = store.entries[v].frames
+            arr = np.empty((n, int(size[0]), int(size[1]), 3), np.uint8)
+            for lo in range(0, n, chunk):
+                idx = np.arange(lo, min(n, lo + chunk))
+                arr[idx] = resize_frames(store.read(v, idx), size)
+                if task is not None:
+                    progress.advance(task, len(idx))
+            out[v] = arr
+        return cls(out, size)
+
+
 class SequenceDataset(Dataset):
     """Sequences from a frame store.
 
@@ -168,10 +211,14 @@ class SequenceDataset(Dataset):
     * ``"recall"``: the ``N`` recall frames resized to ``input_size`` (:func:`resize_frames`), and
       ``"pairs"``: the frames ``pair_range[0] .. pair_range[1]`` (inclusive) at 240x320, the ones an online
       estimator must see (``pair_range`` None: none).
+
+    ``cache``: the recall frames of the videos it holds come from this :class:`ResizedFrames` (of
+    ``input_size``) instead of the store.
     """
 
     def __init__(self, db_root, index: SequenceIndex, anchors: np.ndarray | None = None, *,
-                 input_size: tuple[int, int] | None = None, pair_range: tuple[int, int] | None = None):
+                 input_size: tuple[int, int] | None = None, pair_range: tuple[int, int] | None = None,
+                 cache: ResizedFrames | None = None):
         self.db = FrameStore(db_root)
         self.index = index
         self.anchors = np.zeros(len(index), dtype=bool) if anchors is None else anchors
@@ -183,6 +230,9 @@ class SequenceDataset(Dataset):
         lo, hi = pair_range if pair_range is not None else (n, n - 1)
         self._pair_pos = list(range(lo, hi + 1))  # sequence positions of the frames of the needed pairs
         self._want = sorted(set(range(n)) | set(self._pair_pos))  # positions read per item
+        if cache is not None and cache.size != self.input_size:
+            raise UsageError(f"the frame cache is at {cache.size}, the dataset's input size {self.input_size}")
+        self.cache = cache
 
     def __len__(self) -> int:
         return len(self.index)
@@ -195,6 +245,12 @@ class SequenceDataset(Dataset):
             item["clip"] = self.db.read_tensor(v, idx, dtype=torch.uint8)
             return item
         n = self.index.spec.recall
+        cached = self.cache.frames.get(v) if self.cache is not None else None
+        if cached is not None:
+            item["recall"] = frames_to_tensor(cached[idx[:n]], dtype=torch.uint8)
+            if self.pair_range is not None:
+                item["pairs"] = self.db.read_tensor(v, idx[self._pair_pos], dtype=torch.uint8)
+            return item
         got = dict(zip(self._want, self.db.read(v, idx[self._want])))
         recall = resize_frames(np.stack([got[k] for k in range(n)]), self.input_size)
         item["recall"] = frames_to_tensor(recall, dtype=torch.uint8)

@@ -70,6 +70,9 @@ class PredictorTrainConfig:
     augment: bool = True                       # geometric + photometric augmentation in training
     # machinery
     num_workers: int = 4                       # DataLoader workers per device
+    # the train/val frames at input_size, decoded once and held in memory when they take at most this (MiB; 0: off):
+    # the same bytes as decoding them for every sample, at a fraction of the CPU time (data.sequences.ResizedFrames)
+    frame_cache_mb: int = 1024
     precision: str = "auto"                    # auto: bf16-mixed on a GPU with bf16, else 32
     accelerator: str = "auto"
     devices: int | str = "auto"
@@ -78,6 +81,7 @@ class PredictorTrainConfig:
     limit_train_batches: float | int = 1.0     # Lightning: fraction or number of batches per epoch
     limit_val_batches: float | int = 1.0
     val_every: int = 1                         # validate every n epochs
+    checkpoint_every: int = 1                  # save last.ckpt (what a rerun resumes from) every n epochs
     monitor: str = "val/mpd_anchor"            # best checkpoint by this (val/mpd: all sequences)
     seed: int = 0
     deterministic: bool = False
@@ -96,6 +100,8 @@ class PredictorTrainConfig:
             raise ConfigError(f"sampler must be anchors, weighted or uniform, got {self.sampler!r}")
         if self.recall < 4:
             raise ConfigError(f"recall N must be >= 4 (Taylor O(2) needs three past motions), got {self.recall}")
+        if self.checkpoint_every < 1 or self.val_every < 1:
+            raise ConfigError("checkpoint_every and val_every must be >= 1")
         if self.preview < 1 or self.dn < 1 or self.dc < 1:
             raise ConfigError("preview, dn and dc must be >= 1")
         if self.ema_decay is not None and not (isinstance(self.ema_decay, (int, float)) and 0.0 < self.ema_decay < 1.0):

@@ -10,7 +10,15 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
-from ..data.sequences import SequenceDataset, SequenceIndex, SequenceSpec, anchor_mask, make_sampler, sigma_from_table
+from ..data.sequences import (
+    ResizedFrames,
+    SequenceDataset,
+    SequenceIndex,
+    SequenceSpec,
+    anchor_mask,
+    make_sampler,
+    sigma_from_table,
+)
 from ..errors import MotionTableError, StoreError
 from ..io.motion_table import MotionTable, read_motion_table
 from ..io.store import FrameStore
@@ -66,12 +74,13 @@ class PairMotions:
 
 
 class _WithMotions(SequenceDataset):
-    def __init__(self, db_root, index, anchors, motions: PairMotions | None, cfg: PredictorTrainConfig):
+    def __init__(self, db_root, index, anchors, motions: PairMotions | None, cfg: PredictorTrainConfig,
+                 cache: ResizedFrames | None = None):
         from .module import needed_pairs
 
         k0, k1 = needed_pairs(cfg.recall, cfg.preview, cfg.history)
         super().__init__(db_root, index, anchors, input_size=tuple(cfg.input_size),
-                         pair_range=(k0, k1) if cfg.targets == "online" else None)
+                         pair_range=(k0, k1) if cfg.targets == "online" else None, cache=cache)
         self.motions = motions
 
     def __getitem__(self, i: int) -> dict:
@@ -125,6 +134,19 @@ class SequenceDataModule(L.LightningDataModule):
             motions_src = read_motion_table(p)
         self.motions = PairMotions(motions_src, cfg.dn) if motions_src is not None else None
 
+    def frame_cache(self) -> ResizedFrames | None:
+        """The train and val frames at the input size (:class:`ResizedFrames`), built at the first call, if they
+        fit ``frame_cache_mb``; else None (every sample decodes its frames)."""
+        if not hasattr(self, "_cache"):
+            self._cache = None
+            store = FrameStore(self.db_root)
+            videos = self.train_videos + self.val_videos
+            size = tuple(self.cfg.input_size)
+            need = ResizedFrames.bytes_needed(store, videos, size)
+            if 0 < need <= self.cfg.frame_cache_mb * 2**20:
+                self._cache = ResizedFrames.build(store, videos, size)
+        return self._cache
+
     def _loader(self, ds, *, sampler=None, shuffle=False) -> DataLoader:
         w = self.cfg.num_workers
         return DataLoader(ds, batch_size=self.cfg.batch_size, sampler=sampler, shuffle=shuffle, num_workers=w,
@@ -137,10 +159,11 @@ class SequenceDataModule(L.LightningDataModule):
             offset = int(np.random.default_rng([self.cfg.seed, epoch]).integers(self.spec.dn))
             index = index.shifted(offset)
         anchors = anchor_mask(index, self.table, self.sigma, anchor_shift=self.cfg.anchor_shift)
-        ds = _WithMotions(self.db_root, index, anchors, self.motions, self.cfg)
+        ds = _WithMotions(self.db_root, index, anchors, self.motions, self.cfg, self.frame_cache())
         sampler = make_sampler(self.cfg.sampler, anchors, weight=self.cfg.anchor_weight,
                                num_samples=self.cfg.samples_per_epoch, seed=self.cfg.seed + epoch)
         return self._loader(ds, sampler=sampler)
 
     def val_dataloader(self) -> DataLoader:
-        return self._loader(_WithMotions(self.db_root, self.val_index, self.val_anchors, self.motions, self.cfg))
+        return self._loader(_WithMotions(self.db_root, self.val_index, self.val_anchors, self.motions, self.cfg,
+                                         self.frame_cache()))

@@ -22,7 +22,7 @@ from .module import PredictionModule
 
 __all__ = ["train_predictor", "training_fps", "shipped_estimator_warning", "RESUME_IGNORED", "RUN_OUTPUTS"]
 
-RESUME_IGNORED = ("epochs", "num_workers", "progress_bar", "out_dir")
+RESUME_IGNORED = ("epochs", "num_workers", "frame_cache_mb", "checkpoint_every", "progress_bar", "out_dir")
 """Options that may differ when a run folder is resumed: they do not change what is learned. ``epochs`` says
 where to stop, not how an epoch trains (the learning-rate milestones count absolute epochs, the samplers are seeded
 per epoch): a run resumed with more epochs is the longer run. Every other option must match (the learning rate,
@@ -82,7 +82,7 @@ def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: Pr
     """Train a :class:`~endomotion.prediction.model.MotionPredictor`; returns the run folder.
 
     The run folder holds ``config.yaml``, ``checkpoints/`` (``best.ckpt`` by ``cfg.monitor``, ``last.ckpt``
-    every epoch: a rerun resumes from it without losing finished epochs), ``logs/version_N`` (CSV, one per
+    every ``checkpoint_every`` epochs: a rerun resumes from it), ``logs/version_N`` (CSV, one per
     start) and ``tb/`` (TensorBoard), and
     ``predictor.pt`` (the best model, :func:`~endomotion.prediction.checkpoint.load_predictor`).
 
@@ -116,7 +116,8 @@ def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: Pr
         monitor = monitor[: -len("_anchor")]  # no anchor sequences in validation: fall back to all
     best = ModelCheckpoint(ckdir, filename="best", monitor=monitor, mode="min", save_top_k=1, save_last=False,
                            enable_version_counter=False)
-    last = ModelCheckpoint(ckdir, filename="last", save_top_k=1, every_n_epochs=1, enable_version_counter=False,
+    last = ModelCheckpoint(ckdir, filename="last", save_top_k=1, every_n_epochs=cfg.checkpoint_every,
+                           enable_version_counter=False,
                            save_on_train_epoch_end=True)
     # a new version folder per (re)start: a resumed run keeps the logs of its finished epochs
     loggers = [CSVLogger(out, name="logs")]
@@ -136,6 +137,8 @@ def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: Pr
         num_sanity_val_steps=0)
     resume = ckdir / "last.ckpt"
     trainer.fit(module, datamodule=dm, ckpt_path=str(resume) if resume_run and resume.is_file() else None)
+    if trainer.current_epoch % cfg.checkpoint_every:  # the last epochs fell between saves: last.ckpt is the end
+        trainer.save_checkpoint(resume)
     if trainer.is_global_zero:
         src = best.best_model_path or str(resume)
         sd, state = read_checkpoint(src, "predictor")  # weights_only=True, as every checkpoint read

@@ -24,6 +24,8 @@ lr: 1.0e-3
 milestones: [28]
 gamma: 0.3
 val_every: 6
+# last.ckpt with each validation, not every epoch (a save of the weights and Adam state took ~0.7 s, 5 % of an epoch)
+checkpoint_every: 6
 num_workers: 2
 precision: "32"
 photometric:
