@@ -19,6 +19,7 @@ interruption. Prints a Markdown table and writes ``OUT/WORLD/learning.json`` and
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -80,6 +81,7 @@ def train_and_evaluate(root: Path, db: Path, motion: Path, configs: dict[str, di
     from endomotion.config import load_preset
     from endomotion.evaluation.evaluate import EvaluateConfig
     from endomotion.evaluation.run import run_evaluation
+    from endomotion.io.atomic import atomic_write_json
     from endomotion.prediction.train import train_predictor
 
     ckpts, minutes = [], {}
@@ -87,11 +89,13 @@ def train_and_evaluate(root: Path, db: Path, motion: Path, configs: dict[str, di
         run = root / f"run_{name}"
         opts = {**load_preset(c["preset"], namespace="predictor"), **{k: v for k, v in c.items() if k != "preset"},
                 "seed": seed, "out_dir": str(run), "progress_bar": False}
-        t0 = time.perf_counter()
+        timing = run / "train_minutes.json"  # the wall minutes of the run that trained it (a rerun reuses it)
         if not (run / "predictor.pt").is_file():
             _log(f"training {name} ({c['preset']}, {c['epochs']} x {c['samples_per_epoch']}) -> {run}")
+            t0 = time.perf_counter()
             train_predictor(db, motion, opts, command="benchmarks/learning.py")
-        minutes[name] = (time.perf_counter() - t0) / 60
+            atomic_write_json(timing, {"minutes": (time.perf_counter() - t0) / 60})
+        minutes[name] = json.loads(timing.read_text())["minutes"] if timing.is_file() else None
         ckpts.append(run / "predictor.pt")
     ev = root / "evaluation"
     _log(f"evaluating -> {ev}")
@@ -121,7 +125,7 @@ def summarise(world: str, out: dict) -> str:
             r = sub["methods"][m]
             rows.append([world, m, s, sub["n"], f"{r['mean']:.2f}", f"{sub['methods']['taylor_o1']['mean']:.2f}",
                          _pct(r["vs_taylor_o1"]["rel"]), sub["best_baseline"], _ci(r["vs_best_baseline"]),
-                         f"{out['train_minutes'].get(m, 0):.1f}"])
+                         "?" if out["train_minutes"].get(m) is None else f"{out['train_minutes'][m]:.1f}"])
     return md_table(["world", "model", "subset", "n", "MPD px", "O(1) px", "vs O(1)", "best baseline",
                      "vs best [95 %]", "train min"], rows)
 
@@ -132,7 +136,7 @@ def main(argv=None) -> int:
     p.add_argument("--world", nargs="+", choices=sorted(WORLDS), default=["plain"])
     p.add_argument("--seconds", type=float, default=30.0, help="length of each synthetic video")
     p.add_argument("--history-epochs", type=int, default=60)
-    p.add_argument("--images-epochs", type=int, default=20)
+    p.add_argument("--images-epochs", type=int, default=10)
     p.add_argument("--seed", type=int, default=0, help="training seed")
     a = p.parse_args(argv)
     from endomotion.io.atomic import atomic_write_json, atomic_write_text
