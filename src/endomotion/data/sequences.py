@@ -163,7 +163,7 @@ class ResizedFrames:
     """Every frame of some videos of a store, decoded and resized once (:func:`resize_frames`) and held in memory:
     ``frames[video]`` is uint8 ``(T, h, w, 3)``.
 
-    A training run reads each frame many times (the demo: each train frame ~35 times in 36 epochs); at a small
+    A training run reads each frame many times (the demo: each train frame ~50 times in 360 steps); at a small
     input size the JPEG decoding and the resampling were ~40 % of a training step's CPU time on 2 cores. Built in
     the main process, the arrays reach forked DataLoader workers without a copy. The bytes are those of
     :meth:`SequenceDataset.__getitem__` without the cache (tested)."""
@@ -182,22 +182,16 @@ class ResizedFrames:
         return sum(store.entries[v].frames for v in videos) * int(size[0]) * int(size[1]) * 3
 
     @classmethod
-    def build(cls, store: FrameStore, videos, size: tuple[int, int], *, chunk: int = 64,
-              progress=None) -> ResizedFrames:
+    def build(cls, store: FrameStore, videos, size: tuple[int, int], *, chunk: int = 64) -> ResizedFrames:
         """Decode and resize all frames of ``videos`` (in chunks of ``chunk`` frames: the full-size frames of a
-        chunk are the only other memory); ``progress``: a :class:`~endomotion.utils.progress.Progress`."""
-        videos = list(dict.fromkeys(videos))
-        total = sum(store.entries[v].frames for v in videos)
-        task = progress.task(f"frames at {size[0]}x{size[1]}", total=total) if progress is not None else None
+        chunk are the only other memory)."""
         out = {}
-        for v in videos:
+        for v in dict.fromkeys(videos):
             n = store.entries[v].frames
             arr = np.empty((n, int(size[0]), int(size[1]), 3), np.uint8)
             for lo in range(0, n, chunk):
                 idx = np.arange(lo, min(n, lo + chunk))
                 arr[idx] = resize_frames(store.read(v, idx), size)
-                if task is not None:
-                    progress.advance(task, len(idx))
             out[v] = arr
         return cls(out, size)
 
