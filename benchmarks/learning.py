@@ -39,12 +39,11 @@ def _log(msg: str) -> None:
 def build_db(root: Path, world: str, seconds: float) -> tuple[Path, Path]:
     """Synthesise, prepare and estimate (each resumable); returns (db, motion table)."""
     from endomotion.data.prepare import PrepareConfig, prepare
-    from endomotion.data.synth import SynthConfig, synthesize
+    from endomotion.data.synth import SynthConfig
     from endomotion.data.synth.config import CameraPolicy
-    from endomotion.data.synth.files import render_parallel
+    from endomotion.data.synth.files import synthesize_splits
     from endomotion.estimation.offline import EstimateConfig, estimate_db
     from endomotion.estimation.registry import DEFAULT_ESTIMATOR, make_estimator
-    from endomotion.io.atomic import atomic_write_json
     from endomotion.io.motion_table import motion_table_path
     from endomotion.utils.machine import usable_cores
 
@@ -52,12 +51,7 @@ def build_db(root: Path, world: str, seconds: float) -> tuple[Path, Path]:
     scfg = SynthConfig(size=(360, 640), seconds=seconds, policy=CameraPolicy(**WORLDS[world]))
     if not (videos / "splits.json").is_file():
         _log(f"{world}: synthesising {sum(n for _, n, _ in SPLITS)} videos of {seconds:g} s")
-        render_parallel(videos, [(s, seed, n) for s, n, seed in SPLITS], scfg, workers=usable_cores())
-        splits = {}
-        for split, n, seed in SPLITS:
-            for v in synthesize(videos, videos=n, seconds=seconds, seed=seed, config=scfg, prefix=split):
-                splits[v.video_id] = split
-        atomic_write_json(videos / "splits.json", splits)
+        synthesize_splits(videos, [(s, seed, n) for s, n, seed in SPLITS], scfg, workers=usable_cores())
     if not (db / "manifest.json").is_file():
         _log(f"{world}: preparing {db}")
         prepare([videos], db, PrepareConfig(split_file=str(videos / "splits.json")))

@@ -395,7 +395,7 @@ def _reused(step: str, what: str) -> None:
 
 
 def _synth(out: Path, cfg: DemoConfig, seed: int, state: _State, progress) -> None:
-    from .data.synth import SynthConfig, synthesize
+    from .data.synth import SynthConfig
 
     n = cfg.train_videos + cfg.val_videos + cfg.test_videos
     what = f"synthesising {n} laparoscopy videos ({cfg.seconds:g} s, {cfg.size[1]}x{cfg.size[0]}) in {out / 'videos'}"
@@ -405,22 +405,14 @@ def _synth(out: Path, cfg: DemoConfig, seed: int, state: _State, progress) -> No
     _say(f"[1/7] {what}")
     if not partial:  # synthesize resumes complete videos of the same config and seed
         _remove(out / "videos")
-    from .data.synth.files import _progress_fn, render_parallel
+    from .data.synth.files import synthesize_splits
     from .utils.machine import usable_cores
 
     scfg = SynthConfig(size=cfg.size, fps=cfg.fps, seconds=cfg.seconds)
     groups = [(split, seed * 100 + k, count) for k, (split, count) in
               enumerate((("train", cfg.train_videos), ("val", cfg.val_videos), ("test", cfg.test_videos)))]
-    # all splits' videos in one pool of worker processes (one per core); the per-split calls below find them done
-    render_parallel(out / "videos", groups, scfg, workers=usable_cores(),
-                    progress=_progress_fn(progress, scfg.n_frames * n, "synthesize"))
-    splits: dict[str, str] = {}
-    for k, (split, count) in enumerate((("train", cfg.train_videos), ("val", cfg.val_videos),
-                                        ("test", cfg.test_videos))):
-        vids = synthesize(out / "videos", videos=count, seconds=cfg.seconds, seed=seed * 100 + k, config=scfg,
-                          prefix=f"{split}", progress=progress)
-        splits.update({v.video_id: split for v in vids})
-    atomic_write_json(out / "videos" / "splits.json", splits)
+    # all splits' videos in one pool of worker processes (one per core)
+    synthesize_splits(out / "videos", groups, scfg, workers=usable_cores(), progress=progress)
     state.finish("synth")
 
 

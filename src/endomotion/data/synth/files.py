@@ -31,8 +31,8 @@ from .config import SynthConfig
 from .policy import Trajectory, simulate
 from .render import _Renderer
 
-__all__ = ["SIDECAR_KEY", "SIDECAR_VERSION", "SynthVideo", "synthesize_video", "synthesize", "video_seeds",
-           "is_complete"]
+__all__ = ["SIDECAR_KEY", "SIDECAR_VERSION", "SynthVideo", "synthesize_video", "synthesize", "synthesize_splits",
+           "video_seeds", "is_complete"]
 
 SIDECAR_KEY = "endomotion_synth"
 SIDECAR_VERSION = 1
@@ -355,3 +355,19 @@ def synthesize(
         if tick is not None:
             tick((k + 1) * n)
     return results
+
+
+def synthesize_splits(out_dir: str | os.PathLike, groups: list[tuple[str, int, int]], config: SynthConfig, *,
+                      workers: int, progress: Any = None) -> dict[str, str]:
+    """The videos of a split DB: ``groups`` ``(split, seed, videos)``, each rendered as ``synthesize(prefix=split)``,
+    all of them in one pool of ``workers`` processes (:func:`render_parallel`); writes ``out_dir/splits.json``
+    (video id -> split, the ``prepare --split-file`` format) atomically and returns it. Resumable."""
+    render_parallel(out_dir, groups, config, workers=workers,
+                    progress=_progress_fn(progress, config.n_frames * sum(n for _, _, n in groups), "synthesize"))
+    splits: dict[str, str] = {}
+    for split, seed, videos in groups:
+        for v in synthesize(out_dir, videos=videos, seconds=config.seconds, seed=seed, config=config, prefix=split,
+                            progress=progress):
+            splits[v.video_id] = split
+    atomic_write_json(Path(out_dir) / "splits.json", splits)
+    return splits
