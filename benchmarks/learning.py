@@ -4,8 +4,8 @@
 Per world (``plain``: the synthetic assistant's default; ``cue``: ``policy.cue = 1``, a ring drawn around the
 followed tip while the assistant's reaction clock runs, so the images carry the cue of the next move) it trains
 
-* ``history``: the demo preset (ResNet-18 at 48x64 with the recall motions, correcting Taylor O(1)) for
-  ``--history-epochs`` x 320 sequences;
+* ``history``: the demo preset (ResNet-18 at 48x64 with the recall motions, correcting Taylor O(1), after its
+  history warm start) for ``--history-epochs`` x 320 sequences;
 * ``images``: the paper's images-only model started from the estimator (preset ``images_estimator``: ResNet-18
   at 120x160, lr 1e-4) for ``--images-epochs`` x 320 sequences;
 
@@ -71,6 +71,25 @@ def models(history_epochs: int, images_epochs: int) -> dict[str, dict]:
             "images": {"preset": "images_estimator", **sched(images_epochs)}}
 
 
+def _trained_otherwise(run: Path, opts: dict) -> str:
+    """The options (``key old -> new``) whose values in ``run/config.yaml`` differ from ``opts``, those a resumed
+    training may change left out; ``""`` when they match or nothing was trained there."""
+    import yaml
+
+    from endomotion.config import from_dict, to_dict
+    from endomotion.prediction.config import PredictorTrainConfig
+    from endomotion.prediction.train import RESUME_IGNORED
+
+    path = run / "config.yaml"
+    if not (run / "predictor.pt").is_file() or not path.is_file():
+        return ""
+    # an option the recorded run predates had its default then
+    old = {**to_dict(PredictorTrainConfig()), **yaml.safe_load(path.read_text())}
+    new = to_dict(from_dict(PredictorTrainConfig, dict(opts)))
+    keys = sorted(k for k in set(old) | set(new) if k not in RESUME_IGNORED and old.get(k) != new.get(k))
+    return ", ".join(f"{k} {old.get(k)!r} -> {new.get(k)!r}" for k in keys)
+
+
 def train_and_evaluate(root: Path, db: Path, motion: Path, configs: dict[str, dict], seed: int) -> dict:
     from endomotion.config import load_preset
     from endomotion.evaluation.evaluate import EvaluateConfig
@@ -84,10 +103,13 @@ def train_and_evaluate(root: Path, db: Path, motion: Path, configs: dict[str, di
         opts = {**load_preset(c["preset"], namespace="predictor"), **{k: v for k, v in c.items() if k != "preset"},
                 "seed": seed, "out_dir": str(run), "progress_bar": False}
         timing = run / "train_minutes.json"  # the wall minutes of the run that trained it (a rerun reuses it)
-        if not (run / "predictor.pt").is_file():
+        stale = _trained_otherwise(run, opts)  # a model of other settings (the preset changed): train it again
+        if stale:
+            _log(f"{run} was trained with other settings ({stale}): training {name} again")
+        if stale or not (run / "predictor.pt").is_file():
             _log(f"training {name} ({c['preset']}, {c['epochs']} x {c['samples_per_epoch']}) -> {run}")
             t0 = time.perf_counter()
-            train_predictor(db, motion, opts, command="benchmarks/learning.py")
+            train_predictor(db, motion, opts, command="benchmarks/learning.py", restart=bool(stale))
             atomic_write_json(timing, {"minutes": (time.perf_counter() - t0) / 60})
         minutes[name] = json.loads(timing.read_text())["minutes"] if timing.is_file() else None
         ckpts.append(run / "predictor.pt")

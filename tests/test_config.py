@@ -28,8 +28,9 @@ NAMESPACE = {PredictorTrainConfig: "predictor", EstimatorTrainConfig: "estimator
 # deliberate changes since the flat presets, each with its reason: the default estimator became `guided`
 # (session 7, docs/estimator.md); the demo's predictor corrects Taylor O(1) of its history (docs/prediction.md)
 CHANGED = {"cholec80": {"estimator": "guided"},
-           "demo": {"residual": 1, "photometric": {"hue": 0.0, "fog_p": 0.0}, "input_size": [48, 64], "epochs": 36,
-                    "milestones": [28], "val_every": 6, "checkpoint_every": 6}}
+           "demo": {"residual": 1, "photometric": {"hue": 0.0, "fog_p": 0.0}, "input_size": [48, 64], "epochs": 12,
+                    "milestones": [], "val_every": 4, "checkpoint_every": 4, "lr": 1.0e-4, "gamma": 0.5,
+                    "history_fit_steps": 2000}}
 # presets that did not exist then: fine-tuning on real textures; the images-only predictor started from the estimator
 NEW_PRESETS = {"estimator/real", "predictor/images_estimator"}
 

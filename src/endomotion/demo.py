@@ -64,7 +64,7 @@ STEP = 5  # frame step of the motion table
 class DemoConfig:
     """Size of the embedded default dataset (kept small enough for 2 CPU cores)."""
 
-    train_videos: int = 4
+    train_videos: int = 8
     val_videos: int = 1
     test_videos: int = 4
     seconds: float = 16.0

@@ -49,6 +49,11 @@ class PredictorTrainConfig:
     # expected corner error, is above this many px: the table's err_px (table/truth targets) or the online
     # estimator's; unknown (NaN, or an estimator without err_px) is kept. None: off
     max_target_err_px: float | None = None
+    # with history: fit the history MLP and the head on the training split's motions alone (every start, no frames)
+    # for this many steps before the images are seen; the run starts at that fit (prediction/history_fit.py). 0: off
+    history_fit_steps: int = 0
+    history_fit_batch: int = 64                # sequences per history-fit step
+    history_fit_lr: float = 1.0e-3             # its Adam learning rate (0.3x for the last fifth of the steps)
     # loss
     lam: float = 0.1                           # weight of the motion term
     lam_sign: float = -1.0                     # -1: loss = MPD - lam * E|pred| (paper's code); +1: + lam
@@ -100,6 +105,10 @@ class PredictorTrainConfig:
             raise ConfigError(f"sampler must be anchors, weighted or uniform, got {self.sampler!r}")
         if self.recall < 4:
             raise ConfigError(f"recall N must be >= 4 (Taylor O(2) needs three past motions), got {self.recall}")
+        if int(self.history_fit_steps) < 0 or int(self.history_fit_batch) < 1 or not self.history_fit_lr > 0:
+            raise ConfigError("history_fit_steps must be >= 0, history_fit_batch >= 1 and history_fit_lr > 0")
+        if int(self.history_fit_steps) > 0 and not self.history:
+            raise ConfigError("history_fit_steps needs history: true (the fit trains the history path)")
         if self.checkpoint_every < 1 or self.val_every < 1:
             raise ConfigError("checkpoint_every and val_every must be >= 1")
         if self.preview < 1 or self.dn < 1 or self.dc < 1:

@@ -28,7 +28,7 @@ where to stop, not how an epoch trains (the learning-rate milestones count absol
 per epoch): a run resumed with more epochs is the longer run. Every other option must match (the learning rate,
 the data and augmentation options, ``seed``, and the devices and precision, which change the batches and the
 numerics)."""
-RUN_OUTPUTS = ("checkpoints", "logs", "tb", "predictor.pt", "config.yaml")
+RUN_OUTPUTS = ("checkpoints", "logs", "tb", "predictor.pt", "config.yaml", "history_fit.json")
 """What a run writes into its folder: all that ``restart`` removes."""
 
 
@@ -136,7 +136,10 @@ def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: Pr
         enable_progress_bar=cfg.progress_bar, log_every_n_steps=10, enable_model_summary=False,
         num_sanity_val_steps=0)
     resume = ckdir / "last.ckpt"
-    trainer.fit(module, datamodule=dm, ckpt_path=str(resume) if resume_run and resume.is_file() else None)
+    resuming = bool(resume_run and resume.is_file())
+    if cfg.history_fit_steps > 0 and not resuming:  # a resumed run has the fit in its checkpoint
+        _fit_history(module, dm, cfg, out)
+    trainer.fit(module, datamodule=dm, ckpt_path=str(resume) if resuming else None)
     if trainer.current_epoch % cfg.checkpoint_every:  # the last epochs fell between saves: last.ckpt is the end
         trainer.save_checkpoint(resume)
     if trainer.is_global_zero:
@@ -152,6 +155,28 @@ def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: Pr
                 **module.model.init_source}  # init, init_weights (the file's name), init_sha256
         save_predictor(out / "predictor.pt", module.model, meta)
     return out
+
+
+def _fit_history(module: PredictionModule, dm: SequenceDataModule, cfg: PredictorTrainConfig, out: Path) -> None:
+    """The history warm start (:mod:`~endomotion.prediction.history_fit`) on the motions the run trains on (the
+    offline table for online targets), recorded in ``history_fit.json``."""
+    import json
+
+    from ..io.store import FrameStore
+    from .data import PairMotions
+    from .history_fit import fit_history, history_sequences
+
+    motions = dm.motions if dm.motions is not None else PairMotions(dm.table, cfg.dn)
+    duv, anchors = history_sequences(FrameStore(dm.db_root), dm.train_videos, dm.table, motions, dm.sigma, cfg)
+    from ..utils.progress import Progress, RichProgress
+
+    with (RichProgress() if cfg.progress_bar and _rank_zero() else Progress()) as progress:
+        info = fit_history(module.model, duv, anchors, cfg, progress=progress)
+    if _rank_zero():
+        print(f"history fit: {info['steps']} steps on {info['sequences']} sequences ({info['anchors']} anchors) in "
+              f"{info['seconds']:.0f} s, training MPD {info['mpd_first']:.2f} -> {info['mpd_last']:.2f} px",
+              file=sys.stderr, flush=True)
+        atomic_write_text(out / "history_fit.json", json.dumps(info, indent=1) + "\n")
 
 
 def _averaging(cfg) -> list:

@@ -2,7 +2,8 @@
 # (history: ours, not the paper's; docs/prediction.md) and corrects their Taylor O(1) extrapolation
 # (residual), targets from the offline motion table (conjugated exactly through the geometric
 # augmentation: no estimator pass per step), all sequences with anchors
-# drawn 5x as often (anchor_weight's default). A few CPU minutes; see docs/prediction.md for longer runs.
+# drawn 5x as often (anchor_weight's default), after a history warm start (below). About 2 CPU minutes; see
+# docs/prediction.md for longer runs.
 # The rest (N = 14, M = 1, dn = dc = 5, lambda = 0.1, Adam, the geometric augmentation) are the defaults.
 # 48x64 rather than 96x128: a training step costs 0.5 instead of 1.2 s on a 2-core Xeon, and at a fixed budget
 # more steps beat more pixels (seed 1, as deployed, anchors vs Taylor O(1): 96x128 x 12 epochs -36 %, 48x64 x 24
@@ -18,14 +19,20 @@ residual: 1
 sampler: weighted
 samples_per_epoch: 160
 targets: table
-epochs: 36
+# History warm start (prediction/history_fit.py): the history MLP and the head are first fitted on the training
+# videos' motions alone, 2000 steps of 64 sequences (~30 s, no frames read), then the whole network trains on the
+# frames for 12 short epochs at a low rate, starting from that fit. Before (36 epochs at 1e-3 from the residual
+# start, ~5 min) the history path saw too few sequences: seed 4 (4 training videos), as deployed, anchors vs Taylor
+# O(1): -37 % before, -42 % fit + 12 epochs at 1e-4, -22 % fit + 36 epochs at 1e-3 (the image branch, trained on 4
+# scenes, overfits them); with the demo's 8 training videos -46.5 %; docs/prediction.md, "History warm start".
+history_fit_steps: 2000
+epochs: 12
 batch_size: 16
-lr: 1.0e-3
-milestones: [28]
-gamma: 0.3
-val_every: 6
+lr: 1.0e-4
+milestones: []
+val_every: 4
 # last.ckpt with each validation, not every epoch (a save of the weights and Adam state took ~0.7 s, 5 % of an epoch)
-checkpoint_every: 6
+checkpoint_every: 4
 num_workers: 2
 precision: "32"
 photometric:
