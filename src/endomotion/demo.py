@@ -117,7 +117,7 @@ def _train_options(quick: bool) -> dict:
 
     options = load_preset("demo", namespace="predictor")
     if quick:
-        options.update(epochs=1, limit_train_batches=2, limit_val_batches=2, recall=4)
+        options.update(epochs=1, limit_train_batches=2, limit_val_batches=2, recall=4, history_fit_steps=50)
     return options
 
 
