@@ -23,7 +23,7 @@ import torch
 
 from .. import WORK_SIZE
 from ..data.augment import SequenceGeometric, conjugate_duv
-from ..data.sequences import SequenceIndex, anchor_mask
+from ..data.sequences import SequenceIndex, SequenceSpec, anchor_mask
 from ..errors import UsageError
 from ..geometry import compose_sequence, rescale_duv
 from ..io.motion_table import MotionTable
@@ -47,8 +47,6 @@ def history_sequences(store: FrameStore, videos: list[str], table: MotionTable, 
     Raises:
         UsageError: no sequence of ``videos`` has all its motions.
     """
-    from ..data.sequences import SequenceSpec
-
     spec = SequenceSpec(cfg.recall, cfg.preview, cfg.dn, 1)
     index = SequenceIndex.build(store, videos, spec)
     anchors = anchor_mask(index, table, sigma, anchor_shift=cfg.anchor_shift)
