@@ -163,13 +163,12 @@ def _fit_history(module: PredictionModule, dm: SequenceDataModule, cfg: Predicto
     import json
 
     from ..io.store import FrameStore
+    from ..utils.progress import Progress, RichProgress
     from .data import PairMotions
     from .history_fit import fit_history, history_sequences
 
     motions = dm.motions if dm.motions is not None else PairMotions(dm.table, cfg.dn)
     duv, anchors = history_sequences(FrameStore(dm.db_root), dm.train_videos, dm.table, motions, dm.sigma, cfg)
-    from ..utils.progress import Progress, RichProgress
-
     with (RichProgress() if cfg.progress_bar and _rank_zero() else Progress()) as progress:
         info = fit_history(module.model, duv, anchors, cfg, progress=progress)
     if _rank_zero():
