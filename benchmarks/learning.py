@@ -73,21 +73,22 @@ def models(history_epochs: int, images_epochs: int) -> dict[str, dict]:
 
 def _trained_otherwise(run: Path, opts: dict) -> str:
     """The options (``key old -> new``) whose values in ``run/config.yaml`` differ from ``opts``, those a resumed
-    training may change left out; ``""`` when they match or nothing was trained there."""
+    training may change left out (the comparison ``train`` makes to resume); ``""`` when they match or nothing was
+    trained there."""
     import yaml
 
-    from endomotion.config import from_dict, to_dict
+    from endomotion.config import deep_merge, from_dict, to_dict
     from endomotion.prediction.config import PredictorTrainConfig
     from endomotion.prediction.train import RESUME_IGNORED
+    from endomotion.utils.resume import differences, format_differences
 
     path = run / "config.yaml"
     if not (run / "predictor.pt").is_file() or not path.is_file():
         return ""
     # an option the recorded run predates had its default then
-    old = {**to_dict(PredictorTrainConfig()), **yaml.safe_load(path.read_text())}
-    new = to_dict(from_dict(PredictorTrainConfig, dict(opts)))
-    keys = sorted(k for k in set(old) | set(new) if k not in RESUME_IGNORED and old.get(k) != new.get(k))
-    return ", ".join(f"{k} {old.get(k)!r} -> {new.get(k)!r}" for k in keys)
+    old = deep_merge(to_dict(PredictorTrainConfig()), yaml.safe_load(path.read_text()))
+    diffs = differences(old, to_dict(from_dict(PredictorTrainConfig, dict(opts))), RESUME_IGNORED)
+    return format_differences(diffs) if diffs else ""
 
 
 def train_and_evaluate(root: Path, db: Path, motion: Path, configs: dict[str, dict], seed: int) -> dict:
