@@ -1,9 +1,7 @@
-"""The shared ResNet builder: layers, initialisation unchanged by the refactor (seeded state-dict hashes),
-ImageNet statistics, errors."""
+"""The shared ResNet builder: layers, initialisation unchanged by the refactor (seeded state dicts against
+golden values with a float32 tolerance), ImageNet statistics, errors."""
 
 from __future__ import annotations
-
-import hashlib
 
 import pytest
 import torch
@@ -21,30 +19,43 @@ from endomotion.models.resnet import (
     resnet_backbone,
 )
 from endomotion.prediction.model import MotionPredictor
+from tests.golden import Golden, tree_mismatches
+
+GOLDEN = Golden(__file__)
+RTOL = 1e-5  # float32 weights drawn by torch's CPU kernels: last bits may differ by CPU, a changed draw does not
 
 
-def state_hash(model: nn.Module) -> str:
-    h = hashlib.sha256()
+def state_summary(model: nn.Module) -> dict:
+    """Per tensor of the state dict: dtype, shape, sum, sum of |w| and the first four values."""
+    out = {}
     for k, v in sorted(model.state_dict().items()):
-        h.update(k.encode())
-        h.update(str(v.dtype).encode())
-        h.update(v.detach().cpu().contiguous().numpy().tobytes())
-    return h.hexdigest()[:16]
+        a = v.detach().cpu().double()
+        out[k] = {"dtype": str(v.dtype), "shape": list(v.shape), "sum": float(a.sum()),
+                  "abs_sum": float(a.abs().sum()), "head": a.flatten()[:4].tolist()}
+    return out
 
 
 class TestSeededWeights:
-    """Computed on the code before models/resnet.py existed (torch 2.14.1, CPU): the shared builder makes the same
-    init calls in the same order, so a seeded model has the same weights as before."""
+    """Recorded on the code before models/resnet.py existed (torch 2.14.1, CPU; first as hashes of the bytes, which
+    the recorded values still matched): the shared builder makes the same init calls in the same order, so a
+    seeded model has the same weights as before."""
 
-    @pytest.mark.parametrize("backbone, expect", [("resnet18", "649e167d8a511f45"), ("resnet34", "cc4254e9826164c2")])
-    def test_homography_net(self, backbone, expect):
+    @pytest.mark.parametrize("backbone", ["resnet18", "resnet34"])
+    def test_homography_net(self, backbone):
         torch.manual_seed(0)
-        assert state_hash(HomographyNet(backbone)) == expect
+        GOLDEN.check(f"homography_net_{backbone}", state_summary(HomographyNet(backbone)), rtol=RTOL)
 
-    @pytest.mark.parametrize("history, expect", [(False, "df84369cc77d6734"), (True, "7c149ba437e71ef6")])
-    def test_motion_predictor(self, history, expect):
+    @pytest.mark.parametrize("history", [False, True])
+    def test_motion_predictor(self, history):
         torch.manual_seed(0)
-        assert state_hash(MotionPredictor("resnet18", recall=4, preview=2, history=history)) == expect
+        GOLDEN.check(f"motion_predictor_history_{history}",
+                     state_summary(MotionPredictor("resnet18", recall=4, preview=2, history=history)), rtol=RTOL)
+
+    def test_tolerance_catches_another_seed(self):
+        torch.manual_seed(1)
+        got = state_summary(HomographyNet("resnet18"))
+        bad = tree_mismatches(got, GOLDEN.values["homography_net_resnet18"], atol=1e-7, rtol=RTOL)
+        assert any("conv1.weight" in m for m in bad)
 
 
 class TestResnetBackbone:
