@@ -1,9 +1,12 @@
 """Deployment: export the predictor and the estimator network to ONNX or TorchScript and run them on
 onnxruntime (CPU) or TorchScript with the torch path's own pre- and post-processing (``docs/export.md``).
 
-* :mod:`.export`: :func:`export_model` (``endomotion export``), :func:`export_meta`;
+* :mod:`.format`: the file format both share (constants, :func:`~.format.file_sha256`,
+  :func:`~.format.quiet_tracing`, the optional onnx / onnxruntime imports);
 * :mod:`.runtime`: :func:`load_exported`, :class:`OnnxPredictor`, :class:`TorchScriptPredictor`,
-  :class:`OnnxHomographyNet`, :func:`read_exported_meta`.
+  :class:`OnnxHomographyNet`, :func:`read_exported_meta`;
+* :mod:`.export`: :func:`export_model` (``endomotion export``), :func:`export_meta` (its check runs the graph
+  with :mod:`.runtime`'s session: ``export -> runtime -> format``, one way).
 """
 
 from __future__ import annotations

@@ -13,18 +13,16 @@ The exported graph is the pure network, taking exactly the tensors the torch mod
   (resizing, refinement and rescaling stay in Python, shared with the torch path: :mod:`.runtime`).
 
 Both carry the metadata of :func:`export_meta` (ONNX: ``metadata_props["endomotion.meta"]``; TorchScript: the
-extra file ``meta.json``), read back by :func:`~endomotion.deploy.runtime.read_exported_meta`.
+extra file ``meta.json``), read back by :func:`~endomotion.deploy.runtime.read_exported_meta`. The format's
+constants and helpers live in :mod:`.format` (re-exported here).
 """
 
 from __future__ import annotations
 
-import contextlib
-import hashlib
 import io
 import json
 import os
 import time
-import warnings
 from pathlib import Path
 
 import torch
@@ -35,24 +33,22 @@ from ..errors import CheckpointError, EndomotionError, UsageError
 from ..geometry import mean_pairwise_distance
 from ..io.atomic import atomic_path
 from ..models import checkpoint as ck
+from .format import (
+    DEFAULT_OPSET,
+    EXPORT_FORMAT,
+    EXPORT_FORMATS,
+    EXPORT_VERSION,
+    META_FILE,
+    META_KEY,
+    SUFFIXES,
+    file_sha256,
+    quiet_tracing,
+    require,
+)
+from .runtime import _onnx_session, _run_session
 
 __all__ = ["EXPORT_FORMATS", "EXPORT_FORMAT", "EXPORT_VERSION", "META_KEY", "META_FILE", "DEFAULT_OPSET",
            "SUFFIXES", "export_model", "export_meta", "default_export_path", "file_sha256", "quiet_tracing"]
-
-EXPORT_FORMATS = ("onnx", "torchscript")
-"""The formats :func:`export_model` writes."""
-SUFFIXES = {"onnx": ".onnx", "torchscript": ".ts"}
-"""The default file suffix of each format."""
-EXPORT_FORMAT = "endomotion-export"
-"""The ``format`` tag in an exported model's metadata."""
-EXPORT_VERSION = 1
-"""The version of the exported models' metadata this library writes and reads."""
-META_KEY = "endomotion.meta"
-"""The ONNX ``metadata_props`` key holding the metadata as JSON."""
-META_FILE = "meta.json"
-"""The TorchScript extra file holding the metadata as JSON."""
-DEFAULT_OPSET = 17
-"""ONNX opset of the export (the legacy TorchScript-based exporter, ``dynamo=False``: no onnxscript needed)."""
 
 _INPUTS = {"predictor": ("clip", "history"), "estimator": ("img_t", "img_tn")}
 _MODEL_KEYS = {
@@ -63,15 +59,6 @@ _MODEL_KEYS = {
 CHECK_TOLERANCE_PX = 0.01
 """The largest mean corner difference (px) between the exported graph and the torch module :func:`export_model`
 accepts on its check."""
-
-
-def file_sha256(path: str | os.PathLike) -> str:
-    """sha256 (hex) of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def default_export_path(checkpoint: str | os.PathLike, format: str = "onnx") -> Path:
@@ -140,18 +127,6 @@ def _example(kind: str, model: nn.Module, size: tuple[int, int], batch: int, see
     if not model.history:
         return (clip,)
     return clip, torch.randn(batch, model.recall - 1, 4, 2, generator=g) * (w / 32)
-
-
-@contextlib.contextmanager
-def quiet_tracing():
-    """The tracer's notes on the modules' shape checks (constants in the graph, as intended), the legacy ONNX
-    exporter's and TorchScript's deprecation notices (torch 2.9+), silenced."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", torch.jit.TracerWarning)
-        warnings.filterwarnings("ignore", message=".*legacy TorchScript-based ONNX export.*")
-        warnings.filterwarnings("ignore", category=DeprecationWarning, module=r"torch\.onnx.*")
-        warnings.filterwarnings("ignore", category=FutureWarning, module=r"torch\.jit.*")  # TorchScript's notice
-        yield
 
 
 def _dynamic_axes(kind: str, names: list[str]) -> dict[str, dict[int, str]]:
@@ -238,11 +213,9 @@ def export_model(checkpoint: str | os.PathLike, out: str | os.PathLike | None = 
                      opset=opset if format == "onnx" else None)
     label = ck.CHECKPOINT_KINDS[kind].label
     if format == "onnx":
-        onnx = _import("onnx")
+        onnx = require("onnx")
         data = _onnx_bytes(model, example, names, kind, opset)
         if check:
-            from .runtime import _onnx_session, _run_session
-
             session = _onnx_session(data, threads=None)
             em["check_mpd_px"] = _check(kind, model, lambda *x: _run_session(session, names, x), size,
                                         f"ONNX {label}")
@@ -262,14 +235,3 @@ def export_model(checkpoint: str | os.PathLike, out: str | os.PathLike | None = 
         with atomic_path(out) as tmp, quiet_tracing():
             torch.jit.save(traced, str(tmp), _extra_files={META_FILE: json.dumps(em)})
     return out
-
-
-def _import(name: str):
-    """``onnx`` / ``onnxruntime``; a one-line :class:`UsageError` when it is not installed."""
-    import importlib
-
-    try:
-        return importlib.import_module(name)
-    except ImportError:
-        raise UsageError(f"{name} is not installed (pip install {name}); the TorchScript format needs only "
-                         "torch") from None

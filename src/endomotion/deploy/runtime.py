@@ -25,7 +25,7 @@ from torch import Tensor
 from ..errors import CheckpointError, UsageError
 from ..models import checkpoint as ck
 from ..utils.machine import usable_cores
-from .export import EXPORT_FORMAT, EXPORT_VERSION, META_FILE, META_KEY, _import, quiet_tracing
+from .format import EXPORT_FORMAT, EXPORT_VERSION, META_FILE, META_KEY, quiet_tracing, require
 
 __all__ = ["OnnxPredictor", "TorchScriptPredictor", "OnnxHomographyNet", "load_exported", "read_exported_meta",
            "exported_format", "default_threads"]
@@ -88,7 +88,7 @@ def _parse_meta(text: str | None, p: Path, where: str) -> dict:
 
 
 def _onnx_meta(p: Path) -> dict:
-    onnx = _import("onnx")
+    onnx = require("onnx")
     try:
         proto = onnx.load_model(str(p), load_external_data=False)
     except Exception as e:  # noqa: BLE001 - protobuf raises several kinds for foreign files
@@ -135,7 +135,7 @@ def _onnx_session(model: str | os.PathLike | bytes, threads: int | None, spin: b
     :func:`default_threads`), one inter-op thread, all graph optimisations; ``spin=False``: its threads sleep
     between calls instead of spinning (onnxruntime's default spins, taking cores from torch, decoding and the
     estimator in the same loop)."""
-    ort = _import("onnxruntime")
+    ort = require("onnxruntime")
     so = ort.SessionOptions()
     so.intra_op_num_threads = int(threads or default_threads())
     so.inter_op_num_threads = 1
