@@ -18,9 +18,9 @@ from endomotion.estimation.features import (
     _homography_duv,
     content_mask,
     make_feature_estimator,
-    to_gray_uint8,
 )
 from endomotion.geometry import homography_to_duv, mean_pairwise_distance, warp_to_target
+from endomotion.io.frames import gray_uint8
 
 SIZE = (240, 320)
 CROPS = (Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "endo_crops_240x320.npy").resolve()
@@ -164,7 +164,21 @@ def test_content_mask_excludes_black_and_margin():
     assert not m[:, :105].any() and m[120, 105]  # black plus the 5-pixel erosion
     assert not m[:8].any() and not m[-8:].any() and not m[:, -8:].any()
     assert m[100, 200]
-    assert to_gray_uint8(torch.ones(3, 4, 5)).dtype == np.uint8 and to_gray_uint8(torch.ones(3, 4, 5)).max() == 255
+    ones = gray_uint8(torch.ones(3, 4, 5), opencv=True)
+    assert ones.dtype == np.uint8 and ones.max() == 255
+
+
+def test_the_baselines_see_opencvs_gray_of_the_rounded_image(monkeypatch):
+    """SIFT / ORB take OpenCV's gray of the image rounded to uint8 (the bytes of their figures), not the guided
+    estimator's float-plane gray (which differs by 1 on some pixels: tests/io/test_frames.py)."""
+    a, b = textured_image(1)[None], textured_image(2)[None]
+    seen = []
+    est = FeatureEstimator("orb")
+    monkeypatch.setattr(est, "estimate_gray", lambda ga, gb: (seen.append((ga, gb)), (torch.zeros(4, 2), True))[1])
+    est.estimate(a, b)
+    for img, got in zip((a[0], b[0]), seen[0]):
+        rgb = (img.permute(1, 2, 0) * 255).round().to(torch.uint8).numpy()
+        assert np.array_equal(got, cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY))
 
 
 def test_degenerate_homographies_are_rejected():

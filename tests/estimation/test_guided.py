@@ -214,6 +214,14 @@ def test_gray_matches_opencv():
     assert np.abs(gray_uint8(a)[0].astype(int) - ref).max() <= 1
 
 
+def test_the_gray_is_the_one_conversion():
+    """guided's gray is io.frames' float-plane rounding (the live loop's gray_of imports it from here)."""
+    from endomotion.io import frames
+
+    a = textured_image(6)[None]
+    assert gray_uint8 is frames.gray_uint8 and np.array_equal(gray_uint8(a), frames.gray_uint8(a, opencv=False))
+
+
 def test_bad_arguments():
     with pytest.raises(ValueError, match="prior"):
         GuidedEstimator(None)

@@ -40,6 +40,7 @@ from torch import Tensor
 
 from ..errors import EndomotionError, first_line
 from ..geometry import homography_to_duv
+from ..io.frames import GRAY_WEIGHTS, gray_uint8
 from .base import EstimatorOutput, check_pair
 
 __all__ = [
@@ -47,7 +48,6 @@ __all__ = [
     "LoFTREstimator",
     "make_feature_estimator",
     "content_mask",
-    "to_gray_uint8",
     "FEATURE_ESTIMATORS",
     "LOFTR_VARIANTS",
 ]
@@ -62,15 +62,6 @@ _ROBUST = {"ransac": cv2.RANSAC, "magsac": cv2.USAC_MAGSAC}
 
 
 # ----------------------------------------------------------------------------------------------- helpers
-def to_gray_uint8(img: Tensor) -> np.ndarray:
-    """``(3, H, W)`` float RGB in [0, 1] (torch) -> ``(H, W)`` uint8 gray (numpy, OpenCV's RGB2GRAY weights)."""
-    if img.ndim != 3 or img.shape[0] != 3:
-        raise ValueError(f"expected a (3, H, W) image, got {tuple(img.shape)}")
-    rgb = (img.detach().to("cpu", torch.float32).clamp(0, 1) * 255.0).round().to(torch.uint8)
-    rgb = np.ascontiguousarray(rgb.permute(1, 2, 0).numpy())
-    return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
-
-
 def content_mask(gray: np.ndarray, *, black_level: int = 10, erode: int = 5, margin: int = 8) -> np.ndarray:
     """Pixels where keypoints may lie: not near-black (after an erosion) and not within ``margin`` of the edge.
 
@@ -265,7 +256,7 @@ class FeatureEstimator:
         self.last_inliers = []
         duvs, valid = [], []
         for b in range(img_t.shape[0]):
-            d, ok = self.estimate_gray(to_gray_uint8(img_t[b]), to_gray_uint8(img_tn[b]))
+            d, ok = self.estimate_gray(gray_uint8(img_t[b], opencv=True), gray_uint8(img_tn[b], opencv=True))
             duvs.append(d)
             valid.append(ok)
         return EstimatorOutput(duv=torch.stack(duvs).reshape(-1, 4, 2), valid=torch.tensor(valid, dtype=torch.bool))
@@ -401,7 +392,7 @@ class LoFTREstimator:
         return f"LoFTREstimator(weights={str(self.weights) if self.weights else None!r}, robust={self.robust!r})"
 
     def _gray(self, img: Tensor) -> Tensor:
-        w = img.new_tensor([0.299, 0.587, 0.114]).view(1, 3, 1, 1)
+        w = img.new_tensor(GRAY_WEIGHTS).view(1, 3, 1, 1)
         g = (img.clamp(0, 1) * w).sum(1, keepdim=True)
         if self.resize is not None and tuple(g.shape[-2:]) != self.resize:
             g = torch.nn.functional.interpolate(g, size=self.resize, mode="bilinear", align_corners=False,
@@ -428,7 +419,8 @@ class LoFTREstimator:
             kp_tn = (kp_tn + 0.5) * scale - 0.5
         masks = None
         if self.mask == "auto":
-            masks = [(content_mask(to_gray_uint8(img_t[b])), content_mask(to_gray_uint8(img_tn[b]))) for b in range(B)]
+            gray_t, gray_tn = gray_uint8(img_t, opencv=True), gray_uint8(img_tn, opencv=True)
+            masks = [(content_mask(gray_t[b]), content_mask(gray_tn[b])) for b in range(B)]
         self.last_inliers = []
         duvs, valid = [], []
         for b in range(B):

@@ -40,6 +40,7 @@ import torch
 from torch import Tensor
 
 from ..geometry import duv_to_homography, homography_to_duv
+from ..io.frames import gray_uint8
 from .base import EstimatorOutput, check_pair, network_of
 from .features import content_mask
 
@@ -49,7 +50,6 @@ NETWORK_MODES = ("auto", "always", "never")
 """``GuidedEstimator(network=...)``: the network only for pairs the tracks leave ambiguous, on every pair, or never
 (an ambiguous pair takes the best candidate of the tracks whatever its area, a pair without one the phase
 correlation's translation: a bounded cost per pair, for live use)."""
-_GRAY_WEIGHTS = (0.299, 0.587, 0.114)
 
 SOURCES = ("tracks", "second", "prior")
 """Where a pair's estimate came from (:attr:`GuidedEstimator.last_source`): the main model of the tracks, the
@@ -457,15 +457,6 @@ class GuidedEstimator:
 def _answer(c: dict) -> tuple[Tensor, float, str, int]:
     """``(duv, err_px, source, inliers)`` of a chosen candidate."""
     return torch.from_numpy(c["duv"]).to(torch.float32), c["err"], c["source"], c["inliers"]
-
-
-def gray_uint8(img: Tensor) -> np.ndarray:
-    """``(B, 3, H, W)`` float RGB in [0, 1] -> ``(B, H, W)`` uint8 gray (OpenCV's RGB2GRAY weights), batched."""
-    # plane by plane, in the order of a sum over the channels (the same bytes), at ~1/3 of its cost
-    x = img.detach().float()
-    g = x[:, 0] * _GRAY_WEIGHTS[0] + x[:, 1] * _GRAY_WEIGHTS[1] + x[:, 2] * _GRAY_WEIGHTS[2]
-    g = g.mul_(255.0).round_().clamp_(0, 255)
-    return np.ascontiguousarray(g.to("cpu", torch.uint8).numpy())
 
 
 @functools.lru_cache(maxsize=8)

@@ -2,7 +2,8 @@
 
 Video decoding and the frame store give uint8 RGB frames in HWC order (numpy); the models take float CHW
 tensors in [0, 1]. :func:`frames_to_tensor` is the one conversion between the two (also behind
-:meth:`~endomotion.io.store.FrameStore.read_tensor`); :func:`evenly_spaced` picks frames spread over a video.
+:meth:`~endomotion.io.store.FrameStore.read_tensor`); :func:`gray_uint8` the one from float RGB tensors to the
+uint8 gray images of the OpenCV estimators; :func:`evenly_spaced` picks frames spread over a video.
 
 Example:
     >>> frames = np.zeros((2, 240, 320, 3), dtype=np.uint8)
@@ -21,7 +22,10 @@ import numpy as np
 if TYPE_CHECKING:  # torch is imported on use: decoding and the frame store work without it (`prepare`)
     import torch
 
-__all__ = ["frames_to_tensor", "evenly_spaced"]
+__all__ = ["frames_to_tensor", "gray_uint8", "GRAY_WEIGHTS", "evenly_spaced"]
+
+GRAY_WEIGHTS = (0.299, 0.587, 0.114)
+"""The R, G, B weights of gray (ITU-R BT.601, OpenCV's ``COLOR_RGB2GRAY``)."""
 
 
 def frames_to_tensor(frames: np.ndarray, *, dtype: torch.dtype | None = None,
@@ -60,6 +64,41 @@ def frames_to_tensor(frames: np.ndarray, *, dtype: torch.dtype | None = None,
     else:
         t = t.to(dtype)
     return t if device is None else t.to(device)
+
+
+def gray_uint8(img: torch.Tensor, *, opencv: bool = False) -> np.ndarray:
+    """``(B, 3, H, W)`` or ``(3, H, W)`` float RGB in [0, 1] (torch) -> ``(B, H, W)`` or ``(H, W)`` uint8 gray
+    (numpy) with the weights :data:`GRAY_WEIGHTS`, in one of two roundings that differ by 1 on about 0.13 % of
+    the 2^24 colours (``tests/io/test_frames.py``), so each caller keeps the bytes its figures were measured on:
+
+    * ``opencv=False`` (the guided estimator and the live loop): the weighted sum of the float planes, plane by
+      plane in the order of a sum over the channels, rounded once; batched, on the image's device, at about 1/3
+      of the cost of a per-image ``cv2.cvtColor``;
+    * ``opencv=True`` (the SIFT / ORB / LoFTR-mask baselines): each channel rounded to uint8 first, then
+      ``cv2.cvtColor(..., COLOR_RGB2GRAY)`` (OpenCV's fixed-point weights), image by image on the CPU.
+
+    Raises:
+        ValueError: not ``(B, 3, H, W)`` or ``(3, H, W)``.
+    """
+    if img.ndim not in (3, 4) or img.shape[-3] != 3:
+        raise ValueError(f"expected a (B, 3, H, W) or (3, H, W) image, got {tuple(img.shape)}")
+    if opencv:
+        import cv2
+        import torch
+
+        rgb = (img.detach().to("cpu", torch.float32).clamp(0, 1) * 255.0).round().to(torch.uint8)
+        if rgb.ndim == 3:
+            return cv2.cvtColor(np.ascontiguousarray(rgb.permute(1, 2, 0).numpy()), cv2.COLOR_RGB2GRAY)
+        out = [cv2.cvtColor(np.ascontiguousarray(x.permute(1, 2, 0).numpy()), cv2.COLOR_RGB2GRAY) for x in rgb]
+        return np.stack(out) if out else np.zeros((0, *rgb.shape[-2:]), np.uint8)
+    import torch
+
+    x = img.detach().float()
+    x = x[None] if x.ndim == 3 else x
+    g = x[:, 0] * GRAY_WEIGHTS[0] + x[:, 1] * GRAY_WEIGHTS[1] + x[:, 2] * GRAY_WEIGHTS[2]
+    g = g.mul_(255.0).round_().clamp_(0, 255)
+    out = np.ascontiguousarray(g.to("cpu", torch.uint8).numpy())
+    return out[0] if img.ndim == 3 else out
 
 
 def evenly_spaced(count: int, n: int) -> np.ndarray:
