@@ -18,7 +18,8 @@ Sources (:func:`load_textures`), each a path:
   never paired (its camera may move); still-camera clips whose tools and tissue move are better prepared into a
   frame store and used as segments.
 
-Every image is converted once, at load, to the frame size of the frame store (240x320 by default): the largest
+The files are read by :mod:`endomotion.io.textures` (as the synthetic world's textures are). Every image is
+converted once, at load, to the frame size of the frame store (240x320 by default): the largest
 centred rectangle of that aspect (images, ``.npy``) or the field-of-view crop (videos), resized.
 
 Validation (:func:`split_textures`): a sequence (a video or a ``.npy`` stack, consecutive frames) holds out its
@@ -40,12 +41,11 @@ from torch import Tensor
 from .. import WORK_SIZE
 from ..errors import EndomotionError
 from ..geometry import Size
+from ..io.textures import IMAGE_SUFFIXES, VIDEO_SUFFIXES, read_image, read_npy, texture_files, texture_kind
 
 __all__ = ["IMAGE_SUFFIXES", "VIDEO_SUFFIXES", "TextureSource", "TextureSet", "load_textures", "split_textures",
            "to_frame_size", "TexturePairDataset"]
 
-IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff")
-VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg")
 _FOV_SAMPLES = 8  # frames a video's field of view is found on (prepare's default fov_samples is larger)
 
 
@@ -110,27 +110,11 @@ def to_frame_size(img: np.ndarray, size: Size) -> np.ndarray:
 
 
 def _read_image(path: Path, size: Size) -> np.ndarray:
-    try:
-        data = np.fromfile(path, dtype=np.uint8)
-    except OSError as e:
-        raise EndomotionError(f"texture {path}: cannot read ({e.strerror or e})") from None
-    img = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
-    if img is None:
-        raise EndomotionError(f"texture {path}: not a readable image")
-    return to_frame_size(cv2.cvtColor(img, cv2.COLOR_BGR2RGB), size)
+    return to_frame_size(read_image(path), size)
 
 
 def _read_npy(path: Path, size: Size) -> np.ndarray:
-    try:
-        arr = np.load(path, mmap_mode="r", allow_pickle=False)
-    except (OSError, ValueError) as e:
-        raise EndomotionError(f"texture {path}: not a readable .npy file ({str(e).splitlines()[0][:80]})") from None
-    if arr.ndim == 3:
-        arr = arr[None]
-    if arr.ndim != 4 or arr.shape[-1] != 3 or arr.dtype != np.uint8 or len(arr) == 0:
-        raise EndomotionError(f"texture {path}: expected a uint8 RGB stack (N, H, W, 3), got {arr.dtype} "
-                              f"{tuple(arr.shape)}")
-    return np.stack([to_frame_size(np.asarray(a), size) for a in arr])
+    return np.stack([to_frame_size(np.asarray(a), size) for a in read_npy(path)])
 
 
 def _video_box(path: Path, size: Size):
@@ -170,11 +154,6 @@ def _read_video(path: Path, size: Size, frame_step: int) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------------------ loading
-def _kind_of(p: Path) -> str | None:
-    s = p.suffix.lower()
-    return "image" if s in IMAGE_SUFFIXES else "video" if s in VIDEO_SUFFIXES else "npy" if s == ".npy" else None
-
-
 def _split(frames: np.ndarray, sequence: bool, val_fraction: float) -> tuple[np.ndarray, np.ndarray]:
     n = len(frames)
     if val_fraction <= 0 or n < 2:
@@ -198,22 +177,22 @@ def split_textures(frames: np.ndarray, kind: str, val_fraction: float) -> tuple[
 def _load_one(path: str, size: Size, val_fraction: float, frame_step: int) -> TextureSource:
     p = Path(path)
     if p.is_dir():
-        files = sorted(f for f in p.iterdir() if f.is_file() and _kind_of(f) is not None)
+        files = texture_files(p)
         if not files:
             raise EndomotionError(f"texture folder {path}: no images, .npy stacks or videos in it "
                                   f"({', '.join(IMAGE_SUFFIXES + ('.npy',) + VIDEO_SUFFIXES)})")
-        stills = [_read_image(f, size) for f in files if _kind_of(f) == "image"]
+        stills = [_read_image(f, size) for f in files if texture_kind(f) == "image"]
         train, val = _split(np.stack(stills), False, val_fraction) if stills else (None, None)
         trains, vals = ([train], [val]) if stills else ([], [])
         for f in files:
-            if _kind_of(f) in ("npy", "video"):
-                t, v = split_textures(_read(f, size, frame_step), _kind_of(f), val_fraction)
+            if texture_kind(f) in ("npy", "video"):
+                t, v = split_textures(_read(f, size, frame_step), texture_kind(f), val_fraction)
                 trains.append(t)
                 vals.append(v)
         return TextureSource(path, "folder", _stack(trains, size), _stack(vals, size))
     if not p.exists():
         raise EndomotionError(f"texture {path}: no such file or folder")
-    kind = _kind_of(p)
+    kind = texture_kind(p)
     if kind is None:
         raise EndomotionError(f"texture {path}: not an image, .npy stack or video (by its suffix)")
     train, val = split_textures(_read(p, size, frame_step), kind, val_fraction)
@@ -221,7 +200,7 @@ def _load_one(path: str, size: Size, val_fraction: float, frame_step: int) -> Te
 
 
 def _read(p: Path, size: Size, frame_step: int) -> np.ndarray:
-    kind = _kind_of(p)
+    kind = texture_kind(p)
     if kind == "image":
         return _read_image(p, size)[None]
     if kind == "npy":

@@ -17,6 +17,7 @@ import numpy as np
 from ...errors import ConfigError, VideoError
 from ...fov.crop import Circle, crop_box_for_circle
 from ...io.frames import evenly_spaced
+from ...io.textures import read_image, read_npy
 from ...io.video import VIDEO_SUFFIXES, iter_frames, probe
 from .config import SynthConfig
 
@@ -159,7 +160,9 @@ def _draw_vessel(mask: np.ndarray, rng: np.random.Generator, u: float, p: np.nda
 
 
 def _load_texture_images(paths: Sequence[str]) -> list[np.ndarray]:
-    """uint8 RGB images from images, videos (up to 12 frames each) and .npy arrays ((N,)H,W,3)."""
+    """uint8 RGB images from images, videos (up to 12 frames each) and .npy arrays ((N,)H,W,3), the files read by
+    :mod:`endomotion.io.textures` (as the estimator's training textures are); a video here is any of
+    :data:`endomotion.io.video.VIDEO_SUFFIXES`, any other suffix an image."""
     out: list[np.ndarray] = []
     for p in paths:
         path = Path(p)
@@ -167,11 +170,7 @@ def _load_texture_images(paths: Sequence[str]) -> list[np.ndarray]:
             raise ConfigError(f"synth texture {path}: no such file")
         suf = path.suffix.lower()
         if suf == ".npy":
-            arr = np.load(path, mmap_mode="r")
-            if arr.ndim == 3:
-                arr = arr[None]
-            if arr.ndim != 4 or arr.shape[-1] != 3:
-                raise ConfigError(f"synth texture {path}: expected (N, H, W, 3) or (H, W, 3), got {arr.shape}")
+            arr = read_npy(path, uint8=False, what="synth texture", error=ConfigError)
             out.extend(np.ascontiguousarray(_to_uint8(a)) for a in arr)
         elif suf in VIDEO_SUFFIXES:
             try:
@@ -183,10 +182,7 @@ def _load_texture_images(paths: Sequence[str]) -> list[np.ndarray]:
             except VideoError as e:
                 raise ConfigError(f"synth texture: {e}") from None
         else:
-            img = cv2.imread(str(path), cv2.IMREAD_COLOR)
-            if img is None:
-                raise ConfigError(f"synth texture {path}: not a readable image")
-            out.append(_inner_region(cv2.cvtColor(img, cv2.COLOR_BGR2RGB)))
+            out.append(_inner_region(read_image(path, what="synth texture", error=ConfigError)))
     out = [a for a in out if a.shape[0] >= 16 and a.shape[1] >= 16]
     if not out:
         raise ConfigError("synth texture: no usable image in " + ", ".join(map(str, paths)))
