@@ -201,5 +201,12 @@ class _Geometry:
             c = np.where(lo <= hi, np.clip(c, lo, hi), (lo + hi) / 2.0)
         return c
 
+    def clamp_center(self, center: np.ndarray, zoom: float, roll: float) -> np.ndarray:
+        """``center`` clamped so that the camera ``(center, zoom, roll)`` (with its tilt) sees only the world."""
+        c = np.asarray(center, dtype=np.float64)
+        T0 = camera_matrix((0.0, 0.0), zoom, roll, self.size, self.tilt(c))
+        lo, hi = self._box(T0)
+        return np.where(lo <= hi, np.clip(c, lo, hi), (lo + hi) / 2.0)
+
     def clamp_tip(self, p: np.ndarray) -> np.ndarray:
         return np.clip(p, self.tip_lo, self.tip_hi)

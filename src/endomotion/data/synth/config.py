@@ -16,7 +16,8 @@ import numpy as np
 from ...config import from_dict, to_dict
 from ...errors import ConfigError
 
-__all__ = ["CAMERA_MODES", "CUE_FIELDS", "FLAP_FIELDS", "CameraPolicy", "ToolMotion", "SynthConfig"]
+__all__ = ["CAMERA_MODES", "CUE_FIELDS", "FLAP_FIELDS", "HAND_FIELDS", "CameraPolicy", "HandMotion", "ToolMotion",
+           "SynthConfig"]
 
 
 @dataclass
@@ -70,11 +71,53 @@ class ToolMotion:
     dark_shaft_prob: float = 0.3
 
 
+@dataclass
+class HandMotion:
+    """How a person's hand and the patient's body move the camera in ``camera="human"`` (``docs/synth.md``).
+
+    The camera assistant decides as in ``"policy"`` (:class:`CameraPolicy`: re-centre on the followed tip after a
+    reaction delay, zoom in on a tool working in place, zoom out after far relocations) but executes each move
+    as a person does, and a hand never holds still. Durations in s, distances in crop half-diagonals (as
+    :class:`CameraPolicy`) of the image, magnification changes as fractions."""
+
+    # -- executing a decided move: one or more fast sub-moves, overshoot, a pause, a correction
+    sub_duration: tuple[float, float] = (0.4, 1.2)  # s of one sub-move; longer for longer sub-moves ...
+    pulse_duration: tuple[float, float] = (0.15, 0.35)  # ... made of minimum-jerk pulses this long (submovements) ...
+    pulse_spacing: tuple[float, float] = (0.8, 1.6)  # ... starting this many pulse lengths apart (< 1 overlaps)
+    split_prob: float = 0.45  # probability that a move is done in two sub-moves (stop-and-go) ...
+    split_share: tuple[float, float] = (0.35, 0.75)  # ... the first covering this share of the way ...
+    split_pause: tuple[float, float] = (0.1, 0.5)  # ... with this pause, s, before the second
+    overshoot: tuple[float, float] = (-0.1, 0.35)  # the last sub-move ends this share beyond the target (< 0: short)
+    settle_pause: tuple[float, float] = (0.1, 0.5)  # s of stillness after it, before the correction
+    correction_duration: tuple[float, float] = (0.15, 0.35)  # s of the correction back onto the target
+    aside: float = 0.15  # each pulse strays sideways by ~this share of the sub-move's length (sd; they cancel out)
+    zoom_bursts: tuple[int, int] = (1, 3)  # a zoom move is pushed in this many bursts (inclusive) ...
+    zoom_burst_pause: tuple[float, float] = (0.1, 0.4)  # ... separated by pauses of this many s
+    # -- small corrective moves of an idle hand (Poisson), not triggered by the instruments
+    fidget_rate: float = 0.3  # per second while the camera is idle and the tip near the centre
+    fidget_size: tuple[float, float] = (0.03, 0.12)  # length of one, half-diagonals
+    fidget_duration: tuple[float, float] = (0.3, 0.8)  # s of one
+    # -- continuous perturbations, added to the pose (not seen by the assistant's decisions as moves)
+    tremor: float = 0.0025  # rms of the hand tremor, half-diagonals (band-limited noise) ...
+    tremor_hz: tuple[float, float] = (3.0, 9.0)  # ... in this band, Hz
+    drift: float = 0.012  # rms of the slow drift of the hand (Ornstein-Uhlenbeck), half-diagonals ...
+    drift_time: float = 3.0  # ... with this correlation time, s
+    breathing: tuple[float, float] = (0.008, 0.02)  # breathing: amplitude of the camera's motion over the tissue
+    breathing_hz: tuple[float, float] = (0.2, 0.33)  # ventilator rate, Hz (12-20 breaths per minute)
+    breathing_zoom: float = 0.006  # relative magnification change of a breath (the abdominal wall lifts the scope)
+    heartbeat: tuple[float, float] = (0.0015, 0.004)  # heartbeat (pulsation): amplitude, half-diagonals
+    heartbeat_hz: tuple[float, float] = (1.0, 1.5)  # heart rate, Hz (60-90 beats per minute)
+
+
 FLAP_FIELDS = ("flap", "flap_px", "flap_deg", "flap_hz")
+HAND_FIELDS = ("hand",)
+"""Fields of :class:`SynthConfig` left out of `SynthConfig.to_dict()` unless ``camera == "human"``."""
 CUE_FIELDS = ("cue",)
 """Fields of :class:`CameraPolicy` left out of `SynthConfig.to_dict()` while ``cue == 0`` (as the flap fields)."""
-CAMERA_MODES = ("policy", "still")
-"""Values of `SynthConfig.camera`: the simulated assistant moves the camera, or the camera never moves."""
+CAMERA_MODES = ("policy", "still", "smooth", "human")
+"""Values of `SynthConfig.camera`: the simulated assistant moves the camera smoothly (``"policy"``, also called
+``"smooth"``: the same simulation, draw for draw), the camera never moves (``"still"``), or the assistant moves it
+as a person's hand does, with breathing and heartbeat (``"human"``, :class:`HandMotion`)."""
 
 
 @dataclass
@@ -85,7 +128,7 @@ class SynthConfig:
     fps: float = 25.0  # frame rate
     seconds: float = 10.0  # duration of a video
     step: int = 5  # dn of the ground-truth motion table (pairs (t, t+step))
-    camera: str = "policy"  # "policy" (camera assistant) or "still" (camera never moves)
+    camera: str = "policy"  # "policy"/"smooth" (camera assistant), "still" (never moves), "human" (a hand's motion)
     n_tools: int | None = None  # instruments 0, 1 or 2; None draws 1 or 2 per video
     overlay: bool = True  # burnt-in timestamp and a grey box in the black border
     deformation: bool = True  # breathing-like tissue deformation (object motion)
@@ -108,12 +151,15 @@ class SynthConfig:
     store_camera: bool = True  # also write {video}.camera.npy
     policy: CameraPolicy = field(default_factory=CameraPolicy)  # camera assistant parameters
     tool_motion: ToolMotion = field(default_factory=ToolMotion)  # instrument parameters
+    hand: HandMotion = field(default_factory=HandMotion)  # camera="human": the hand's motion (else not in to_dict())
 
     def __post_init__(self) -> None:
         if isinstance(self.policy, dict):
             self.policy = from_dict(CameraPolicy, self.policy, where="policy")
         if isinstance(self.tool_motion, dict):
             self.tool_motion = from_dict(ToolMotion, self.tool_motion, where="tool_motion")
+        if isinstance(self.hand, dict):
+            self.hand = from_dict(HandMotion, self.hand, where="hand")
         self.size = (int(self.size[0]), int(self.size[1]))
         self.texture = [str(p) for p in (self.texture or [])]
         if self.size[0] < 64 or self.size[1] < 64:
@@ -140,8 +186,24 @@ class SynthConfig:
         lo, hi = self.policy.reaction_delay
         if not 0.0 <= lo <= hi:
             raise ConfigError(f"synth policy.reaction_delay must be an increasing range >= 0, got {(lo, hi)}")
+        self._check_hand()
         if not 0.0 <= self.policy.cue <= 1.0:
             raise ConfigError(f"synth policy.cue must be in [0, 1] (the cue's opacity; 0 = off), got {self.policy.cue}")
+
+    def _check_hand(self) -> None:
+        h = self.hand
+        for k in ("sub_duration", "pulse_duration", "pulse_spacing", "split_share", "split_pause", "overshoot",
+                  "settle_pause", "correction_duration", "zoom_bursts", "zoom_burst_pause", "fidget_size",
+                  "fidget_duration", "tremor_hz", "breathing", "breathing_hz", "heartbeat", "heartbeat_hz"):
+            lo, hi = getattr(h, k)
+            if not lo <= hi:
+                raise ConfigError(f"synth hand.{k} must be an increasing range, got {(lo, hi)}")
+        if h.pulse_duration[0] <= 0 or h.pulse_spacing[0] <= 0 or h.zoom_bursts[0] < 1:
+            raise ConfigError("synth hand.pulse_duration, hand.pulse_spacing must be positive, hand.zoom_bursts >= 1")
+        if not 0.0 <= h.split_prob <= 1.0 or h.fidget_rate < 0 or h.tremor < 0 or h.drift < 0 or h.drift_time <= 0:
+            raise ConfigError("synth hand: split_prob in [0, 1], fidget_rate, tremor, drift >= 0, drift_time > 0")
+        if h.tremor_hz[1] > self.fps / 2:
+            raise ConfigError(f"synth hand.tremor_hz {h.tremor_hz} must lie below the Nyquist rate {self.fps / 2:g} Hz")
 
     @property
     def n_frames(self) -> int:
@@ -152,7 +214,8 @@ class SynthConfig:
 
         Without a flap (``flap == 0``) the ``flap*`` fields are left out, and without the anticipation cue
         (``policy.cue == 0``) ``policy.cue`` is, so such a video's sidecar is the one written before these
-        options existed (and :func:`~.files.is_complete` still accepts it)."""
+        options existed (and :func:`~.files.is_complete` still accepts it); the same holds for ``hand`` unless
+        ``camera == "human"``."""
         d = to_dict(self)
         if not self.flap:
             for k in FLAP_FIELDS:
@@ -160,6 +223,9 @@ class SynthConfig:
         if not self.policy.cue:
             for k in CUE_FIELDS:
                 d["policy"].pop(k, None)
+        if self.camera != "human":
+            for k in HAND_FIELDS:
+                d.pop(k, None)
         return d
 
     @classmethod
@@ -180,3 +246,11 @@ def _flap_stream(seed: int | np.random.SeedSequence) -> np.random.Generator:
     neither shifts the five streams of :func:`_streams` nor depends on how often ``seed`` was spawned."""
     ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(int(seed))
     return np.random.default_rng(np.random.SeedSequence(ss.entropy, spawn_key=(*ss.spawn_key, 5)))
+
+
+def _hand_stream(seed: int | np.random.SeedSequence) -> np.random.Generator:
+    """The hand's generator (``camera="human"``: tremor, drift, breathing, heartbeat, how moves are executed): a
+    seventh child of the seed (spawn key ``(..., 6)``), made directly as :func:`_flap_stream`, so that the other
+    streams' draws are those of every other camera mode."""
+    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(int(seed))
+    return np.random.default_rng(np.random.SeedSequence(ss.entropy, spawn_key=(*ss.spawn_key, 6)))

@@ -27,7 +27,7 @@ import numpy as np
 from ... import WORK_SIZE
 from ...fov.crop import Circle, CropBox, crop_box_for_circle
 from .camera import _apply, _draw_circle, _Geometry, min_jerk
-from .config import CameraPolicy, SynthConfig, ToolMotion, _streams
+from .config import CameraPolicy, SynthConfig, ToolMotion, _hand_stream, _streams
 
 __all__ = ["Trajectory", "Scene", "Instrument", "Instruments", "CameraMove", "CameraAssistant", "simulate"]
 
@@ -539,7 +539,12 @@ def simulate(
     n_tools = max(1, n_visible)  # without instruments the camera follows an invisible target that moves like one
     roll = math.radians(r_layout.uniform(-pol.initial_roll_deg, pol.initial_roll_deg))
     scripted = _scripted(camera_path, n)
-    assistant = CameraAssistant(scene, pol, r_cam, roll, still=config.camera == "still")
+    if config.camera == "human":  # a hand executes the decisions (its own stream: the others' draws are unchanged)
+        from .hand import HumanAssistant
+
+        assistant = HumanAssistant(scene, pol, r_cam, roll, config.hand, _hand_stream(seed), n)
+    else:  # "policy" and "smooth" are the same simulation
+        assistant = CameraAssistant(scene, pol, r_cam, roll, still=config.camera == "still")
     tools = Instruments.place(scene, config.tool_motion, pol, n_tools, r_layout, r_tool,
                               scripted[0] if scripted is not None else assistant.T)
 
