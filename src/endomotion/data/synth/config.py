@@ -83,14 +83,14 @@ class HandMotion:
     # -- executing a decided move: one or more fast sub-moves, overshoot, a pause, a correction
     sub_duration: tuple[float, float] = (0.4, 1.2)  # s of one sub-move; longer for longer sub-moves ...
     pulse_duration: tuple[float, float] = (0.15, 0.35)  # ... made of minimum-jerk pulses this long (submovements) ...
-    pulse_spacing: tuple[float, float] = (0.8, 1.6)  # ... starting this many pulse lengths apart (< 1 overlaps)
+    pulse_spacing: tuple[float, float] = (0.5, 1.2)  # ... starting this many pulse lengths apart (< 1 overlaps)
     split_prob: float = 0.45  # probability that a move is done in two sub-moves (stop-and-go) ...
     split_share: tuple[float, float] = (0.35, 0.75)  # ... the first covering this share of the way ...
     split_pause: tuple[float, float] = (0.1, 0.5)  # ... with this pause, s, before the second
     overshoot: tuple[float, float] = (-0.1, 0.35)  # the last sub-move ends this share beyond the target (< 0: short)
     settle_pause: tuple[float, float] = (0.1, 0.5)  # s of stillness after it, before the correction
     correction_duration: tuple[float, float] = (0.15, 0.35)  # s of the correction back onto the target
-    aside: float = 0.15  # each pulse strays sideways by ~this share of the sub-move's length (sd; they cancel out)
+    aside: float = 0.25  # each pulse strays sideways by ~this share of the sub-move's length (sd; they cancel out)
     zoom_bursts: tuple[int, int] = (1, 3)  # a zoom move is pushed in this many bursts (inclusive) ...
     zoom_burst_pause: tuple[float, float] = (0.1, 0.4)  # ... separated by pauses of this many s
     # -- small corrective moves of an idle hand (Poisson), not triggered by the instruments
