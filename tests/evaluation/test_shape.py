@@ -8,7 +8,14 @@ import math
 import numpy as np
 import pytest
 
-from endomotion.evaluation.shape import autocorrelation, format_shape, motion_shape, plot_shape, shape_of, step_correlation
+from endomotion.evaluation.shape import (
+    autocorrelation,
+    format_shape,
+    motion_shape,
+    plot_shape,
+    shape_of,
+    step_correlation,
+)
 from endomotion.io.motion_table import MotionTable
 
 N = 200  # frames of motion (pairs (t, t+5)) per video
