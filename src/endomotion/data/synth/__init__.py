@@ -10,7 +10,9 @@ On top of the camera image: a smooth breathing-like tissue deformation (object m
 ground truth), one or two instruments that move on their own (tip and trocar fixed in world coordinates, so
 they move with the scene when the camera moves), vignetting, flicker, noise, a circular field of view with a
 black border and a burnt-in status overlay. The camera follows a simulated camera assistant
-(:class:`CameraPolicy`); ``camera="still"`` keeps it fixed while tools and tissue keep moving. Everything is
+(:class:`CameraPolicy`), smoothly (``camera="policy"``, also ``"smooth"``) or as a person's hand does, with
+breathing and heartbeat (``camera="human"``, :class:`HandMotion`); ``camera="still"`` keeps it fixed while tools
+and tissue keep moving. Everything is
 seeded: the same ``(config, seed)`` gives the same trajectory and the same frames.
 
 One module a job:
@@ -19,6 +21,7 @@ One module a job:
 * :mod:`.camera` - camera matrices, the field of view, world bounds, ground truth (:func:`ground_truth_duv`);
 * :mod:`.policy` - the simulation: :class:`CameraAssistant`, :class:`Instrument`, :func:`simulate` ->
   :class:`Trajectory`;
+* :mod:`.hand` - ``camera="human"``: :class:`~.hand.HumanAssistant`, the hand's moves and perturbations;
 * :mod:`.texture` - the world texture (procedural, or a mosaic of images);
 * :mod:`.render` - frames of a trajectory (deformation, tools, optics, overlay);
 * :mod:`.files` - videos and ground-truth files (:func:`synthesize_video`, :func:`synthesize`);
@@ -26,7 +29,7 @@ One module a job:
 """
 
 from .camera import camera_matrix, ground_truth_duv, min_jerk, still_fraction
-from .config import CAMERA_MODES, CameraPolicy, SynthConfig, ToolMotion
+from .config import CAMERA_MODES, CameraPolicy, HandMotion, SynthConfig, ToolMotion
 from .files import SIDECAR_KEY, SIDECAR_VERSION, SynthVideo, is_complete, synthesize, synthesize_video, video_seeds
 from .policy import Trajectory, simulate
 
@@ -35,6 +38,7 @@ __all__ = [
     "SIDECAR_KEY",
     "SIDECAR_VERSION",
     "CameraPolicy",
+    "HandMotion",
     "ToolMotion",
     "SynthConfig",
     "Trajectory",
