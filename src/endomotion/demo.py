@@ -70,6 +70,9 @@ class DemoConfig:
     seconds: float = 16.0
     size: tuple[int, int] = (360, 640)  # synthetic source frames (H, W)
     fps: float = 25.0
+    # the synthetic camera (SynthConfig.camera): "human", a hand-held laparoscope calibrated on real footage
+    # (docs/real-motion.md); "smooth" reruns the figures of the minimum-jerk assistant before it
+    camera: str = "human"
 
     @classmethod
     def quick(cls) -> DemoConfig:
@@ -150,7 +153,8 @@ def _plan(cfg: DemoConfig, *, seed: int, quick: bool, videos: list[Path] | None,
     common = {"version": version, "seed": seed, "quick": quick, "config": asdict(cfg)}
     options: dict[str, dict] = {}
     if not videos:
-        options["synth"] = {"synth": asdict(SynthConfig(size=cfg.size, fps=cfg.fps, seconds=cfg.seconds)),
+        synth = SynthConfig(size=cfg.size, fps=cfg.fps, seconds=cfg.seconds, camera=cfg.camera)
+        options["synth"] = {"synth": asdict(synth),
                             "videos": [[split, n, seed * 100 + k] for k, (split, n) in enumerate(
                                 (("train", cfg.train_videos), ("val", cfg.val_videos), ("test", cfg.test_videos)))]}
     options["prepare"] = {"prepare": asdict(PrepareConfig(split_file=None if videos else "videos/splits.json")),
@@ -408,7 +412,7 @@ def _synth(out: Path, cfg: DemoConfig, seed: int, state: _State, progress) -> No
     from .data.synth.files import synthesize_splits
     from .utils.machine import usable_cores
 
-    scfg = SynthConfig(size=cfg.size, fps=cfg.fps, seconds=cfg.seconds)
+    scfg = SynthConfig(size=cfg.size, fps=cfg.fps, seconds=cfg.seconds, camera=cfg.camera)
     groups = [(split, seed * 100 + k, count) for k, (split, count) in
               enumerate((("train", cfg.train_videos), ("val", cfg.val_videos), ("test", cfg.test_videos)))]
     # all splits' videos in one pool of worker processes (one per core)
