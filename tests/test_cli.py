@@ -90,7 +90,7 @@ class TestErrors:
         assert run("estimate", tmp_path, "--amp", "int4").returncode == 2
 
     def test_amp_choices_match_the_library(self):
-        from endomotion.cli import AMP_CHOICES
+        from endomotion.cli._common import AMP_CHOICES
         from endomotion.estimation.deep import AMP_CHOICES as LIB
 
         assert tuple(AMP_CHOICES) == LIB

@@ -3,6 +3,7 @@
 import pytest
 
 from endomotion import cli
+from endomotion.cli import data as cli_data
 from endomotion.errors import (
     CheckpointError,
     ConfigError,
@@ -29,7 +30,7 @@ def failing_info(monkeypatch, error: BaseException) -> None:
     def fail(args):
         raise error
 
-    monkeypatch.setattr(cli, "cmd_info", fail)
+    monkeypatch.setattr(cli_data, "cmd_info", fail)
 
 
 @pytest.mark.parametrize("error, code", [(EndomotionError, 1), *((e, 1) for e in WORK_ERRORS), (UsageError, 2),
@@ -104,7 +105,7 @@ def test_a_bug_names_its_type_and_place(monkeypatch, capsys):
     def fail(args):
         deep_merge(None, {"a": 1})  # TypeError inside the package
 
-    monkeypatch.setattr(cli, "cmd_info", fail)
+    monkeypatch.setattr(cli_data, "cmd_info", fail)
     assert cli.main(["info", "db"]) == 1
     err = capsys.readouterr().err
     assert err.startswith("error: TypeError: ") and " in config.py:" in err and err.endswith(f"{DEBUG}\n")

@@ -84,9 +84,10 @@ def test_disk_full_through_the_cli(tmp_path, monkeypatch, capsys):
     import pathlib
 
     from endomotion import cli
+    from endomotion.cli import data as cli_data
 
     out = tmp_path / "stats.json"
-    monkeypatch.setattr(cli, "cmd_info", lambda args: atomic_write_json(out, {"a": 1}))  # a command that writes
+    monkeypatch.setattr(cli_data, "cmd_info", lambda args: atomic_write_json(out, {"a": 1}))  # a command that writes
     monkeypatch.setattr(pathlib.Path, "write_bytes", _disk_full_after_half)
     assert cli.main(["info", "db"]) == 1
     assert capsys.readouterr().err == (f"error: disk full (no space left on device) writing {out} "

@@ -10,7 +10,8 @@ import math
 import numpy as np
 import pytest
 
-from endomotion.cli import _synth_config, build_parser, main
+from endomotion.cli import build_parser, main
+from endomotion.cli.data import _synth_config
 from endomotion.data.synth import SynthConfig, simulate
 from endomotion.data.synth.files import _runs
 from endomotion.data.synth.render import CUE_RADIUS, CUE_WIDTH, _Renderer
