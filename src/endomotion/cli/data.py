@@ -31,8 +31,11 @@ def add_synth(sub) -> None:
     s.add_argument("--size", type=_size, default=(720, 1280), help="frame size WIDTHxHEIGHT")
     s.add_argument("--fps", type=_positive_float, default=25.0)
     s.add_argument("--step", type=_positive_int, default=5, help="frame step of the ground-truth motion table")
-    _add_choice(s, "--camera", choices=CAMERA_MODES, default="policy",
-                   help="policy: camera-assistant motion; still: camera fixed, tools and tissue move")
+    _add_choice(s, "--camera", choices=CAMERA_MODES, default="human",
+                   help="human: a hand-held laparoscope (the assistant's decisions carried out by a hand: jerky "
+                        "sub-moves, overshoot, tremor, breathing; calibrated on real footage, docs/real-motion.md); "
+                        "smooth (= policy): the minimum-jerk camera assistant of the earlier figures; still: camera "
+                        "fixed, tools and tissue move")
     s.add_argument("--texture", nargs="+", type=Path,
                    help="images, videos or .npy frame stacks to build the tissue from")
     s.add_argument("--no-overlay", action="store_true", help="no burnt-in status text in the black border")
@@ -43,6 +46,8 @@ def add_synth(sub) -> None:
     s.add_argument("--policy-set", nargs="+", metavar="KEY=VALUE",
                    help="camera-assistant options (CameraPolicy), values as YAML, e.g. reaction_delay=[0.1,0.2] "
                         "zoom_in_prob=0 cue=1")
+    s.add_argument("--hand-set", nargs="+", metavar="KEY=VALUE",
+                   help="hand options of --camera human (HandMotion), values as YAML, e.g. tremor=0.004 split_prob=0.6")
     s.add_argument("--tools-set", nargs="+", metavar="KEY=VALUE",
                    help="instrument options (ToolMotion), values as YAML, e.g. far_prob=0.9 work_duration=[1,2]")
     s.add_argument("--prefix", default="synth", help="video id prefix")
@@ -50,8 +55,9 @@ def add_synth(sub) -> None:
 
 
 def _synth_config(args):
-    """The :class:`SynthConfig` of ``synth``'s options, ``--policy-set`` and ``--tools-set`` (``KEY=VALUE`` items,
-    values parsed as YAML, as ``train --set``) setting fields of its ``policy`` and ``tool_motion``."""
+    """The :class:`SynthConfig` of ``synth``'s options, ``--policy-set``, ``--hand-set`` and ``--tools-set``
+    (``KEY=VALUE`` items, values parsed as YAML, as ``train --set``) setting fields of its ``policy``, ``hand`` and
+    ``tool_motion``."""
     from ..config import load_config, parse_overrides
     from ..data.synth import SynthConfig
     from ..errors import ConfigError
@@ -59,7 +65,7 @@ def _synth_config(args):
     fields = {"size": list(args.size), "fps": args.fps, "seconds": args.seconds, "step": args.step,
               "camera": args.camera, "overlay": not args.no_overlay, "texture": [str(p) for p in args.texture or []],
               "flap": args.flap, "flap_px": args.flap_px}
-    for flag, group, items in (("--policy-set", "policy", args.policy_set),
+    for flag, group, items in (("--policy-set", "policy", args.policy_set), ("--hand-set", "hand", args.hand_set),
                                ("--tools-set", "tool_motion", args.tools_set)):
         if items:
             try:

@@ -104,17 +104,65 @@ def cmd_report(args) -> int:
 
 def add_stats(sub) -> None:
     s = sub.add_parser("stats", help="motion statistics of a motion table: sigma, class distribution, bar chart "
-                                     "(and the err_px distribution where the table has one)",
+                                     "(and the err_px distribution where the table has one); --shape: the motion's "
+                                     "shape side by side for several tables",
                        formatter_class=FORMATTER)
-    s.add_argument("motion", type=Path, help="motion table (Parquet)")
+    s.add_argument("motion", type=Path, nargs="?", help="motion table (Parquet)")
+    s.add_argument("--shape", type=Path, nargs="+", metavar="TABLE",
+                   help="motion tables of any source (synthetic truth.parquet, an estimated real video's table): "
+                        "sigma, static/anchor/still shares, step-to-step correlation, autocorrelation up to 2 s, "
+                        "zero/O(0)/O(1)/O(2) on anchors and their ratios, moves (docs/real-motion.md); sigma from "
+                        "the DB's training split when the table lies in a DB that has one, else from all its videos")
+    s.add_argument("--names", nargs="+", help="with --shape: the tables' names in the table and the plot")
+    s.add_argument("--fps", type=_positive_float, default=25.0,
+                   help="with --shape: source frame rate (lags and durations in seconds)")
     s.add_argument("--sigma", type=_positive_float, help="static threshold (default: std of the mean corner norm)")
     s.add_argument("--plot", type=Path,
-                   help="bar chart PNG (a table with err_px also gets its histogram beside it, NAME_err_px.png)")
-    s.add_argument("--json", type=Path, help="write the distribution as JSON")
+                   help="bar chart PNG (a table with err_px also gets its histogram beside it, NAME_err_px.png); "
+                        "with --shape: one PNG overlaying the tables")
+    s.add_argument("--json", type=Path, help="write the distribution (with --shape: every table's shape) as JSON")
     s.set_defaults(func=cmd_stats)
 
 
+def _train_videos_of(table_path: Path) -> list[str] | None:
+    """The training split of the DB a motion table lies in, or ``None`` (not in a DB, or no training videos)."""
+    from ..io.store import MANIFEST, FrameStore
+
+    if not (table_path.parent / MANIFEST).is_file():
+        return None
+    train = [e.id for e in FrameStore(table_path.parent).videos("train")]
+    return train or None
+
+
+def cmd_shape(args) -> int:
+    from ..evaluation.shape import format_shape, motion_shape, plot_shape
+    from ..io.motion_table import read_motion_table
+
+    if args.motion is not None:
+        raise UsageError("stats: give the tables after --shape, not before it")
+    names = args.names or [f"{p.parent.name}/{p.stem}" for p in args.shape]
+    if len(names) != len(args.shape) or len(set(names)) != len(names):
+        raise UsageError(f"stats --names: {len(args.shape)} distinct names needed, got {args.names}")
+    tables = {n: read_motion_table(p) for n, p in zip(names, args.shape)}
+    train = {n: t for n, p in zip(names, args.shape) if (t := _train_videos_of(p)) is not None}
+    shapes = motion_shape(tables, sigma=args.sigma, train_videos=train, fps=args.fps)
+    print(format_shape(shapes))
+    if args.plot:
+        plot_shape(shapes, args.plot)
+        print(f"plot: {args.plot}")
+    if args.json:
+        from ..io.atomic import atomic_write_json
+        atomic_write_json(args.json, {n: s.to_dict() for n, s in shapes.items()})
+    return 0
+
+
 def cmd_stats(args) -> int:
+    if args.shape:
+        return cmd_shape(args)
+    if args.motion is None:
+        raise UsageError("stats: a motion table is needed (or --shape TABLE ...)")
+    if args.names:
+        raise UsageError("stats: --names goes with --shape")
     from ..evaluation.stats import format_distribution, motion_distribution, write_stats_plots
     from ..io.motion_table import read_motion_table
 
