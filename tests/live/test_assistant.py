@@ -4,6 +4,7 @@ resampling, gap holding, the field-of-view re-detection, and the servo fields of
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -13,6 +14,8 @@ from endomotion.estimation.offline import EstimateConfig, estimate_db
 from endomotion.evaluation.evaluate import EvaluateConfig, evaluate
 from endomotion.io.store import FrameStore
 from endomotion.live.assistant import LABELS, Assistant, LiveConfig
+from endomotion.live.sources import FrameSource
+from endomotion.live.sources.base import _Opened
 from endomotion.prediction.checkpoint import load_predictor, save_predictor
 from endomotion.prediction.model import MotionPredictor
 from tests.conftest import MeanShift
@@ -107,6 +110,7 @@ def test_prediction_record(pred_db, predictor_file):
     assert rec["label"] in LABELS and set(rec["twist"]) == {"v", "w"} and len(rec["twist"]["w"]) == 3
     assert rec["time"] == pytest.approx(rec["frame"] / 25.0)
     assert rec["latency_ms"] > 0 and rec["horizon_s"] == pytest.approx(DN / 25.0)
+    assert rec["decode_ms"] == 0.0  # pushed decoded, without the source's stamps: from the push
     assert set(rec["joints"]) == {"pan", "tilt", "roll", "insertion"}
     H = np.asarray(rec["homography"])
     assert H[2, 2] == pytest.approx(1.0, abs=1e-6)
@@ -215,3 +219,45 @@ def test_bad_frames_and_options(predictor_file):
         with pytest.raises(UsageError):
             LiveConfig(**kw)
     assert math.isfinite(_assistant(predictor_file).fps)
+
+
+DECODE_S = 0.02
+
+
+def _slow_source(images, *, live: bool = False, **kw) -> FrameSource:
+    """A source whose frames take DECODE_S to decode after they arrive (a live one: 25 fps, a camera's)."""
+    def produce():
+        yield _Opened(25.0)
+        for i, img in enumerate(images):
+            if live:
+                time.sleep(0.04 - DECODE_S)  # waiting for the camera's next frame: before it arrives
+            arrived = time.perf_counter()
+            time.sleep(DECODE_S)  # the decoding
+            yield i / 25.0, img, arrived
+    return FrameSource(produce, kind="device" if live else "file", name="slow", live=live, **kw)
+
+
+@pytest.mark.parametrize("kw", [{}, {"read_ahead": 3}, {"live": True}], ids=["on_demand", "read_ahead", "live"])
+def test_latency_runs_from_the_frames_arrival_before_its_decoding(pred_db, predictor_file, kw):
+    """``latency_ms`` counts the decoding of the prediction's frame (``decode_ms``, from the source's stamps). A file
+    read as fast as the loop goes, whose next frames are decoded while the loop is busy (prefetched on demand, or
+    read ahead), does not count the time a frame was ready before the loop asked for it."""
+    a = _assistant(predictor_file)
+    a.warmup()  # (a first prediction's one-off costs are not what this measures)
+    live = kw.get("live", False)
+    busy_s = 0.0 if live else 0.15  # per frame, after its push: a source read as fast as the loop decodes meanwhile
+    spans = []  # (start, end) of each frame's on_frame: the loop asks for the next frame after its end
+
+    def on_frame(assistant, p):
+        t = time.perf_counter()
+        time.sleep(busy_s)
+        spans.append((t, time.perf_counter()))
+
+    preds = list(a.run(_slow_source(_frames(pred_db, "synth_002")[:16], **kw), on_frame=on_frame))
+    assert len(preds) >= (1 if live else 5)
+    for p in preds:
+        assert p.decode_ms >= DECODE_S * 1e3 and p.latency_ms > p.decode_ms, (p.latency_ms, p.decode_ms)
+        assert p.to_json()["decode_ms"] == pytest.approx(p.decode_ms, abs=1e-3)
+        if not live:  # from the loop's request for the frame to its prediction, plus the decoding: not busy_s more
+            asked, predicted = spans[p.frame - 1][1], spans[p.frame][0]
+            assert p.latency_ms <= p.decode_ms + (predicted - asked) * 1e3 + 0.5, (p.latency_ms, p.decode_ms)

@@ -20,7 +20,7 @@ from endomotion.prediction.checkpoint import save_predictor
 from endomotion.prediction.model import MotionPredictor
 
 KEYS = {"frame", "time", "duv", "homography", "label", "twist", "servo", "joints", "err_px", "horizon_s",
-        "latency_ms"}
+        "latency_ms", "decode_ms"}
 needs_rosbags = pytest.mark.skipif(importlib.util.find_spec("rosbags") is None,
                                    reason="rosbags is not installed (pip install endomotion[ros])")
 
@@ -98,6 +98,10 @@ def test_stalled_stream_is_flushed(pred_db, ckpt, tmp_path):
     assert time.perf_counter() - t < 15
     assert s.stalled and s.predictions == len(_lines(out)) >= 5
     assert s.frames == 20 and s.dropped == 0
+    recs = _lines(out)
+    assert all(0 <= r["decode_ms"] <= r["latency_ms"] for r in recs)
+    assert 0 <= s.decode_p50_ms <= s.decode_p99_ms <= s.latency_max_ms and s.latency_p50_ms <= s.latency_p99_ms
+    assert "from the frame's arrival (its decoding p50" in s.line()
 
 
 def test_missing_source_is_one_line(ckpt, tmp_path, capsys):

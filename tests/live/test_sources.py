@@ -17,6 +17,7 @@ import pytest
 from endomotion.errors import EndomotionError, UsageError, VideoError
 from endomotion.io.video import iter_frames
 from endomotion.live.sources import Frame, FrameSource, open_source, ros_image_to_rgb
+from endomotion.live.sources.base import _Opened
 
 from ..videos import cut, encode, texture
 from . import bags
@@ -55,7 +56,46 @@ def test_file_all_frames_in_order_with_their_times(clip):
         assert isinstance(f, Frame) and f.image.dtype == np.uint8 and f.image.shape == (H, W, 3)
         assert np.array_equal(f.image, r)
     assert all(b.decoded_at >= a.decoded_at for a, b in zip(frames, frames[1:]))
+    assert all(f.arrived_at < f.decoded_at for f in frames)
     assert (s.dropped, s.stalled, s.error) == (0, False, None)
+
+
+def test_file_frames_arrive_when_asked_for_before_their_decoding(clip):
+    """Read on demand, a frame's packet is demuxed (``arrived_at``) once the consumer asks for it, and decoded
+    after: also the last frames, which the decoder's flush releases together (B-frames)."""
+    asked, frames = [], []
+    with open_source(str(clip)) as s:
+        while True:
+            time.sleep(0.002)  # the consumer's work
+            asked.append(time.perf_counter())
+            f = next(s, None)
+            if f is None:
+                break
+            frames.append(f)
+    assert len(frames) == N
+    for f, t in list(zip(frames, asked))[1:]:  # (the first frame is decoded at opening)
+        assert t <= f.arrived_at < f.decoded_at, f.index
+
+
+def _decoding_in(seconds: float, n: int = 5, gap_s: float = 0.0):
+    """A producer whose frames are received (stamped) ``gap_s`` apart and then decoded in ``seconds`` each."""
+    def produce():
+        yield _Opened(25.0)
+        for i in range(n):
+            time.sleep(gap_s)
+            arrived = time.perf_counter()
+            time.sleep(seconds)  # the decoding
+            yield i / 25.0, np.full((8, 8, 3), i, np.uint8), arrived
+    return produce
+
+
+@pytest.mark.parametrize("live", [False, True])
+def test_decoded_at_minus_arrived_at_is_the_decoding(live):
+    with FrameSource(_decoding_in(0.02, gap_s=0.03 if live else 0.0), kind="device" if live else "file",
+                     name="slow", live=live) as s:
+        frames = list(s)
+    assert [f.index for f in frames] == list(range(5))
+    assert all(f.decoded_at - f.arrived_at >= 0.02 for f in frames)
 
 
 def test_real_clip_first_frames_and_close_mid_stream(endo_mp4):
@@ -268,6 +308,7 @@ def test_realtime_slow_consumer_drops_late_frames_and_keeps_time(clip):
     assert 0.5 * duration <= wall <= 1.5 * duration, wall
     for f in frames:  # each frame arrives no earlier than it is due and is at most one period old when taken
         assert f.decoded_at - t0 >= f.time - 0.02
+        assert f.arrived_at - t0 >= f.time - 0.02 and f.decoded_at >= f.arrived_at  # paced: it arrives when due
 
 
 def test_realtime_fast_consumer_drops_nothing_and_takes_the_duration(clip):

@@ -141,7 +141,11 @@ class Prediction:
         joints: ``(4,)`` pan, tilt, roll (rad/s) and insertion (m/s) rates about the trocar.
         err_px: the largest ``err_px`` of the last three recall motions (None: the estimator gives none).
         horizon_s: how far ahead the prediction looks, ``dn / fps``.
-        latency_ms: from the frame's decoding (or its push) to the prediction.
+        latency_ms: from the arrival of the current frame's encoded frame (before its decoding:
+            :attr:`~endomotion.live.sources.Frame.arrived_at`; a frame pushed without it: from its push) to this
+            prediction, made (``docs/live.md``).
+        decode_ms: the share of ``latency_ms`` spent decoding that frame (its ``decoded_at - arrived_at``; 0 for a
+            frame pushed without them).
     """
 
     frame: int
@@ -155,6 +159,7 @@ class Prediction:
     err_px: float | None
     horizon_s: float
     latency_ms: float
+    decode_ms: float = 0.0
 
     def to_json(self) -> dict:
         """The JSONL record (schema in ``docs/live.md``)."""
@@ -164,7 +169,8 @@ class Prediction:
                 "twist": {"v": r(self.twist.v, 6), "w": r(self.twist.w, 6)}, "servo": self.servo,
                 "joints": dict(zip(("pan", "tilt", "roll", "insertion"), r(self.joints, 6))),
                 "err_px": None if self.err_px is None or not math.isfinite(self.err_px) else round(self.err_px, 3),
-                "horizon_s": round(float(self.horizon_s), 4), "latency_ms": round(float(self.latency_ms), 3)}
+                "horizon_s": round(float(self.horizon_s), 4), "latency_ms": round(float(self.latency_ms), 3),
+                "decode_ms": round(float(self.decode_ms), 3)}
 
 
 def gray_of(crop: np.ndarray) -> np.ndarray:
@@ -349,7 +355,7 @@ class Assistant:
         self.timings["fov"].append(self.clock() - t)
         return c
 
-    def _view(self, frame: np.ndarray, index: int, t: float, start: float) -> list:
+    def _view(self, frame: np.ndarray, index: int, t: float, arrival: tuple[float, float]) -> list:
         """Frames ready to enter the buffer (the warm-up's, once the view is known)."""
         size = tuple(frame.shape[:2])
         if self.source_size is not None and size != self.source_size:  # a new source: new view, new buffer
@@ -358,14 +364,14 @@ class Assistant:
             self._warm, self._fits, self._t0, self._base = [], [], None, 0
             self.resets += 1
         if self.box is not None:
-            return [(frame, index, t, start)]
+            return [(frame, index, t, arrival)]
         if self.config.crop == "none":
             self._set_view(size, None)
-            return [(frame, index, t, start)]
+            return [(frame, index, t, arrival)]
         from ..fov.detect import combine_fits
 
         self._fits.append(self._detect(frame))
-        self._warm.append((frame, index, t, start))
+        self._warm.append((frame, index, t, arrival))
         if len(self._warm) < self.config.fov_warmup:
             return []
         circle = combine_fits(self._fits)
@@ -397,31 +403,37 @@ class Assistant:
 
     # ------------------------------------------------------------------------------------------------------
     def push(self, frame: np.ndarray, t: float | None = None, *, index: int | None = None,
-             decoded_at: float | None = None) -> Prediction | None:
+             arrived_at: float | None = None, decoded_at: float | None = None) -> Prediction | None:
         """Feed one decoded frame.
 
         Args:
             frame: uint8 RGB ``(H, W, 3)`` of the source (any size; cropped as ``config.crop`` says).
             t: its stream time in s (None: ``index / fps``, a stream at the predictor's rate).
             index: its source frame index (None: the count of frames pushed so far).
-            decoded_at: ``clock()`` when it was decoded (the latency's start; None: now).
+            arrived_at: ``clock()`` when its encoded frame was received, before decoding (a source
+                :class:`~endomotion.live.sources.Frame`'s): the start of a prediction's ``latency_ms`` (None:
+                ``decoded_at``).
+            decoded_at: ``clock()`` when it was decoded (None: now); ``decoded_at - arrived_at`` is a
+                prediction's ``decode_ms``.
 
         Returns:
             The :class:`Prediction` made at this frame, or None (not due, still buffering, resampled away).
         """
-        start = self.clock() if decoded_at is None else float(decoded_at)
+        decoded = self.clock() if decoded_at is None else float(decoded_at)
+        start = decoded if arrived_at is None else float(arrived_at)
+        arrival = (start, decoded - start)
         if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
             raise ValueError(f"frame must be uint8 RGB (H, W, 3), got {frame.dtype} {frame.shape}")
         index = self.frames_in if index is None else int(index)
         self.frames_in += 1
         t = index / self.fps if t is None else float(t)
         out = None
-        for f, i, ti, st in self._view(frame, index, t, start):
+        for f, i, ti, st in self._view(frame, index, t, arrival):
             p = self._enter(f, i, ti, st)
             out = p or out
         return out
 
-    def _enter(self, frame: np.ndarray, index: int, t: float, start: float) -> Prediction | None:
+    def _enter(self, frame: np.ndarray, index: int, t: float, arrival: tuple[float, float]) -> Prediction | None:
         if self._t0 is None:
             self._t0 = t
         m = math.floor((t - self._t0) * self.fps + 1e-6) - self._base
@@ -444,10 +456,10 @@ class Assistant:
         if last is not None:
             for g in range(last + 1, m):  # frames a slow consumer lost: hold the last one
                 self.frames_held += 1
-                self._add(g, self._crops[last], *self._stamp[last], start, predict=False)
-        return self._add(m, crop, index, t, start) or out
+                self._add(g, self._crops[last], *self._stamp[last], arrival, predict=False)
+        return self._add(m, crop, index, t, arrival) or out
 
-    def _add(self, m: int, crop: np.ndarray, index: int, t: float, start: float, *,
+    def _add(self, m: int, crop: np.ndarray, index: int, t: float, arrival: tuple[float, float], *,
              predict: bool = True) -> Prediction | None:
         self.frames_used += 1
         self._crops[m], self._stamp[m], self._last_m = crop, (index, t), m
@@ -476,7 +488,7 @@ class Assistant:
         if first:
             self._pending.append(m)
         if due:
-            return self._predict(m, start, recall, features)
+            return self._predict(m, arrival, recall, features)
         return None
 
     def _track_pending(self) -> None:
@@ -546,7 +558,8 @@ class Assistant:
         self.timings["estimator"].append(self.clock() - t)
         self.network_pairs += int(any(getattr(self.estimator, "last_network", None) or [False]))
 
-    def _predict(self, m: int, start: float, recall: torch.Tensor, features=None) -> Prediction | None:
+    def _predict(self, m: int, arrival: tuple[float, float], recall: torch.Tensor,
+                 features=None) -> Prediction | None:
         from ..geometry import duv_to_homography
         from ..prediction.model import predict
 
@@ -576,7 +589,7 @@ class Assistant:
         index, time_s = self._stamp[m]
         return Prediction(frame=index, time=time_s, duv=duv_np, homography=H, label=label, twist=twist,
                           servo=reason, joints=joints, err_px=err, horizon_s=self.dn / self.fps,
-                          latency_ms=(self.clock() - start) * 1e3)
+                          latency_ms=(self.clock() - arrival[0]) * 1e3, decode_ms=arrival[1] * 1e3)
 
     def _label(self, duv: np.ndarray, H: np.ndarray | None = None) -> str:
         from ..evaluation.stats import classify_labels
@@ -611,18 +624,30 @@ class Assistant:
         frames: Iterable = open_source(str(source), **source_kw) if isinstance(source, (str, bytes)) or hasattr(
             source, "__fspath__") else source
         try:
-            # a paced source (realtime, a device, a stream) hands over each frame when it is due: the latency runs
-            # from its decoding; a file read as fast as possible is decoded on demand: from its hand-over
-            paced = bool(getattr(frames, "realtime", False)) or getattr(frames, "kind", None) in ("device", "url")
+            # latency_ms runs from a frame's arrival (FrameSource: before its decoding). A paced source (realtime, a
+            # device, a stream) hands a frame over when it is due: a frame that waits for the loop waits in its
+            # latency. A file, folder or bag read as fast as the loop goes has every frame there at any time: one
+            # decoded before the loop asked for it (prefetched, read ahead) was not waiting to be used, and counts
+            # as decoded at the loop's request (its decoding, and the time since that request)
+            paced = bool(getattr(frames, "realtime", False) or getattr(frames, "live", getattr(
+                frames, "kind", None) in ("device", "url")))
             prefetch = getattr(frames, "prefetch", None)
-            for n, item in enumerate(frames):
-                if max_frames is not None and n >= max_frames:
+            it = iter(frames)
+            n = 0
+            while max_frames is None or n < max_frames:
+                asked = time.perf_counter()  # the sources' clock
+                try:
+                    item = next(it)
+                except StopIteration:
                     break
+                n += 1
                 if prefetch is not None and hasattr(item, "time") and not self.may_predict(item.time):
                     prefetch()  # decode the next frame beside this one's work, never beside a prediction's
                 if hasattr(item, "image"):
-                    p = self.push(item.image, item.time, index=item.index,
-                                  decoded_at=item.decoded_at if paced else None)
+                    arrived, decoded = getattr(item, "arrived_at", None), getattr(item, "decoded_at", None)
+                    if not paced and arrived is not None and decoded is not None and decoded < asked:
+                        arrived, decoded = arrived + (asked - decoded), asked
+                    p = self.push(item.image, item.time, index=item.index, arrived_at=arrived, decoded_at=decoded)
                 else:
                     img, t = item
                     p = self.push(img, t)

@@ -26,7 +26,8 @@ SWITCH_INTERVAL_S = 5e-4
 
 @dataclass
 class LiveSummary:
-    """What a live run did. Latencies in ms (frame decoded -> prediction), per prediction."""
+    """What a live run did. Latencies in ms per prediction, from its frame's arrival (before decoding) to the
+    prediction (``Prediction.latency_ms``); ``decode_*``: the decoding's share of them (``Prediction.decode_ms``)."""
 
     predictions: int = 0
     frames: int = 0
@@ -39,6 +40,8 @@ class LiveSummary:
     latency_p50_ms: float = math.nan
     latency_p99_ms: float = math.nan
     latency_max_ms: float = math.nan
+    decode_p50_ms: float = math.nan
+    decode_p99_ms: float = math.nan
     wall_s: float = 0.0
     source_fps: float | None = None
     predictor_fps: float = 25.0
@@ -53,7 +56,8 @@ class LiveSummary:
         extra += ["the stream stalled"] if self.stalled else []
         rate = "" if self.fps_recorded else f" (checkpoint has no fps: assumed {self.predictor_fps:g})"
         return (f"live: {self.predictions} predictions from {self.frames} frames in {self.wall_s:.1f} s; latency p50 "
-                f"{self.latency_p50_ms:.1f} ms, p99 {self.latency_p99_ms:.1f} ms{rate}"
+                f"{self.latency_p50_ms:.1f} ms, p99 {self.latency_p99_ms:.1f} ms from the frame's arrival "
+                f"(its decoding p50 {self.decode_p50_ms:.1f} ms, p99 {self.decode_p99_ms:.1f} ms){rate}"
                 + (f"; {', '.join(extra)}" if extra else ""))
 
     def to_dict(self) -> dict:
@@ -148,6 +152,7 @@ def run_live(source: str, checkpoint: str | os.PathLike, *, estimator: str = "gu
                                                                      fps=fps, stall_timeout_s=stall_timeout_s)
     summary = LiveSummary()
     lat: list[float] = []
+    dec: list[float] = []
     with ExitStack() as stack:
         stack.enter_context(torch_threads(int(threads or (1 if cfg.parallel else usable_cores()))))
         stack.enter_context(src)
@@ -201,6 +206,7 @@ def run_live(source: str, checkpoint: str | os.PathLike, *, estimator: str = "gu
             if echo is not None:
                 echo(line)
             lat.append(p.latency_ms)
+            dec.append(p.decode_ms)
             last_time = p.time
             summary.predictions = n + 1
         if bag is not None and last_time is not None:  # the watchdog's zero after the last prediction
@@ -214,5 +220,6 @@ def run_live(source: str, checkpoint: str | os.PathLike, *, estimator: str = "gu
         a = np.asarray(lat)
         summary.latency_p50_ms, summary.latency_p99_ms = float(np.percentile(a, 50)), float(np.percentile(a, 99))
         summary.latency_max_ms = float(a.max())
+        summary.decode_p50_ms, summary.decode_p99_ms = (float(v) for v in np.percentile(dec, [50, 99]))
     summary.outputs = {k: str(v) for k, v in (("out", out_path), ("overlay", overlay), ("ros2_bag", ros2_bag)) if v}
     return summary

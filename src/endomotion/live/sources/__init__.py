@@ -23,6 +23,11 @@ so far (:attr:`FrameSource.error` says why a damaged one ended early). Opening e
 device, unreachable host, unknown scheme, a bag without the topic, an unsupported encoding, no decodable first
 frame) are raised by :func:`open_source` itself, as one-line typed errors.
 
+Each :class:`Frame` carries two ``time.perf_counter()`` stamps: ``arrived_at``, when its encoded frame was received
+(the demuxing of its packet for a file, a device or a stream, the reading of a bag message, the start of reading a
+folder's image), taken before it is decoded, and ``decoded_at``, once it is decoded to RGB. The live loop's
+``latency_ms`` runs from the first (``docs/live.md``).
+
 One module per kind of source, each a producer run by the shared machinery of :mod:`.base`:
 
 - :mod:`.file` (video files), :mod:`.device` (V4L2), :mod:`.stream` (network URLs), all three decoded by PyAV

@@ -4,6 +4,7 @@ decodes a container's first video stream, and PyAV's error messages."""
 from __future__ import annotations
 
 from collections.abc import Iterator
+from time import perf_counter
 
 from ...errors import VideoError
 from .base import _Ended, _Opened, _Stalled
@@ -24,7 +25,11 @@ def _with_video(container, name: str):
 
 
 def _av_frames(container, *, live: bool, frame_threads: bool = True) -> Iterator:
-    """Producer: decode a PyAV container's first video stream to ``(time_s, uint8 RGB)``.
+    """Producer: decode a PyAV container's first video stream to ``(time_s, uint8 RGB, arrived_at)``.
+
+    ``arrived_at`` is ``perf_counter()`` when the packet whose decoding released the frame was demuxed (received,
+    for a device or a stream), before it was decoded; frames that one decoding releases together (the decoder's
+    flush at the end of a file) share it.
 
     A file ends at its first demuxing or decoding failure (like :func:`endomotion.io.video.iter_frames`), and is
     reported truncated where it ends short of what its container promises; a live stream skips undecodable packets
@@ -53,6 +58,7 @@ def _av_frames(container, *, live: bool, frame_threads: bool = True) -> Iterator
         while not ended:
             try:
                 packet = next(packets)
+                arrived = perf_counter()
             except StopIteration:
                 break
             except av.ExitError:
@@ -61,7 +67,7 @@ def _av_frames(container, *, live: bool, frame_threads: bool = True) -> Iterator
                 if live:
                     raise _Ended(f"reading failed after {i} frames: {_av_reason(e)}") from None
                 st.error, ended = f"reading failed at frame {i}: {_av_reason(e)}", True
-                packet = None
+                packet, arrived = None, perf_counter()
             try:
                 frames = packet.decode() if packet is not None else _drain(stream)
             except av.ExitError:
@@ -86,7 +92,7 @@ def _av_frames(container, *, live: bool, frame_threads: bool = True) -> Iterator
                     if start is None:
                         start = frame.pts * tb
                     t = frame.pts * tb - start
-                yield t, image
+                yield t, image, arrived
                 i += 1
         if not live and st.truncated:
             raise _Ended(f"truncated or damaged ({st.describe()})")

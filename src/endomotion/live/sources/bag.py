@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from pathlib import Path
+from time import perf_counter
 
 import numpy as np
 
@@ -70,7 +71,8 @@ def _pick_topic(reader, topic: str | None, name: str) -> str:
 
 
 def _bag_frames(path: Path, topic: str | None, name: str) -> Iterator:
-    """Producer: a bag's image topic as ``(time_s, uint8 RGB)``; time from the header stamps (the record times
+    """Producer: a bag's image topic as ``(time_s, uint8 RGB, arrived_at)``; ``arrived_at`` once a message's bytes
+    are read, before they are deserialized and converted; time from the header stamps (the record times
     where the headers carry none), relative to the first message."""
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
@@ -109,13 +111,14 @@ def _bag_frames(path: Path, topic: str | None, name: str) -> Iterator:
                 if item is None:
                     break
                 conn, ts, raw = item
+                arrived = perf_counter()  # the message's bytes are read: deserializing them is its decoding
                 msg = reader.deserialize(raw, conn.msgtype)
             except Exception as e:  # noqa: BLE001 -- a foreign file's reader: a failure mid-way ends the stream
                 raise _Ended(f"{topic}: reading failed at message {i}: {first_line(e, 200)}") from None
             ns = _stamp_ns(msg) if use_header else int(ts)
             if first is None:
                 first = ns
-            yield (ns - first) / 1e9, ros_image_to_rgb(msg, conn.msgtype, where)
+            yield (ns - first) / 1e9, ros_image_to_rgb(msg, conn.msgtype, where), arrived
             i += 1
     finally:
         reader.close()

@@ -3,8 +3,10 @@ them to the consumer (on demand, read ahead, or paced into a one-frame slot: the
 iterator :class:`FrameSource` and :func:`open_source`, which picks the kind of source from its input.
 
 A kind of source (``file``, ``device``, ``stream``, ``folder``, ``bag``) is a *producer*: a generator that yields
-:class:`_Opened` once it is open, then ``(time_s, uint8 RGB)`` per frame, and raises :class:`_Ended` or
-:class:`_Stalled` for a stream that ends early or times out. :class:`FrameSource` runs it in its reader thread.
+:class:`_Opened` once it is open, then ``(time_s, uint8 RGB, arrived_at)`` per frame (``arrived_at``:
+``time.perf_counter()`` when the encoded frame was received, before decoding it), and raises :class:`_Ended` or
+:class:`_Stalled` for a stream that ends early or times out. :class:`FrameSource` runs it in its reader thread,
+which stamps the frame ``decoded_at`` once the producer hands it over.
 """
 
 from __future__ import annotations
@@ -44,14 +46,23 @@ class Frame:
             record time where the header stamps are unset); ``index / fps`` for a folder (and frames without a
             timestamp).
         image: uint8 RGB ``(H, W, 3)``, C-contiguous.
-        decoded_at: ``time.perf_counter()`` right after the frame was decoded; for a paced (``realtime``) source, the
-            moment it was released (its due time, or later), as a camera frame would arrive.
+        decoded_at: ``time.perf_counter()`` right after the frame was decoded (and converted to RGB); for a paced
+            (``realtime``) source, the moment it was released (its due time, or later), as a camera frame would
+            arrive.
+        arrived_at: ``time.perf_counter()`` when the encoded frame was received, before its decoding: the demuxing
+            of the packet whose decoding released it (a video file, a device, a stream), the reading of a bag
+            message's bytes, the start of reading a folder's image, the moment an in-memory frame was taken from
+            its iterable. In a source read as fast as the consumer goes (not paced, not live), a frame that one
+            decoding released with an earlier one (a decoder's flush at the end of a file) arrives when the reader
+            goes on to it. A paced source's frame arrives at its due time (it was decoded ahead of it), or when it
+            was received if that is later. ``decoded_at - arrived_at``: the decoding's share of its time since.
     """
 
     index: int
     time: float
     image: np.ndarray
     decoded_at: float
+    arrived_at: float
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -215,11 +226,12 @@ class _Reader:
         index = 0
         anchor: float | None = None   # wall clock of the first paced frame
         t_first = 0.0
+        paced = self.realtime or self.live
         try:
             while not self.stop_event.is_set():
                 if self.on_demand and self.size is not None and not self._await_demand():
                     return  # (the first frame is decoded at once: opening)
-                self.pulling_since = time.perf_counter()
+                self.pulling_since = pulled = time.perf_counter()
                 try:
                     item = next(it)
                 except StopIteration:
@@ -229,8 +241,10 @@ class _Reader:
                 if isinstance(item, _Opened):
                     self.fps, self.opened = float(item.fps), True
                     continue
-                t, image = item
+                t, image, arrived = item
                 decoded_at = time.perf_counter()
+                if not paced:  # read when the reader goes on to it (a decoder's flush releases several at once)
+                    arrived = max(arrived, pulled)
                 if self.size is None:
                     self.size = (int(image.shape[0]), int(image.shape[1]))
                     self.ready.set()
@@ -243,10 +257,11 @@ class _Reader:
                     due = anchor + (t - t_first)
                     if self.stop_event.wait(max(0.0, due - time.perf_counter())):
                         return
+                    arrived = max(arrived, due)  # a simulated camera's frame: received at its due time
                     decoded_at = max(decoded_at, time.perf_counter())
                 if self.on_demand:  # before the hand-over: a consumer that asks once it is queued must be heard
                     self._delivered()
-                self.dropped += self.channel.put(Frame(index, float(t), image, decoded_at), self.mode)
+                self.dropped += self.channel.put(Frame(index, float(t), image, decoded_at, arrived), self.mode)
                 index += 1
         except _Stalled:
             self.stalled = True
@@ -287,6 +302,7 @@ class FrameSource:
         kind: ``"file"``, ``"device"``, ``"url"``, ``"folder"`` or ``"rosbag"``.
         name: the source as given (a path or URL), for messages.
         realtime: frames are paced on the wall clock (files, folders, bags).
+        live: a live source (a device, a URL; :meth:`from_iterable` with ``live``): a newest-frame slot, never paced.
         fps: nominal frame rate (Hz): the stream's average rate, a bag's median stamp difference, a folder's ``fps``.
         size: ``(H, W)`` of the first frame (known once :func:`open_source` returns).
         dropped: frames skipped so far because the consumer was late (pacing, or a live source's newest-frame slot).
@@ -302,6 +318,7 @@ class FrameSource:
             raise UsageError(f"read_ahead must be >= 0 frames, got {read_ahead}")
         self.kind, self.name = kind, name
         self.realtime = bool(realtime) and not live
+        self.live = bool(live)
         self.stall_timeout_s = float(stall_timeout_s)
         self._stalled = False
         self._closed = False
@@ -326,11 +343,12 @@ class FrameSource:
         def produce():
             yield _Opened(float(fps))
             for i, item in enumerate(frames):
+                arrived = time.perf_counter()
                 t, image = item if isinstance(item, tuple) else (i / fps, item)
                 image = np.asarray(image)
                 if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
                     raise UsageError(f"{name}: frame {i} must be uint8 (H, W, 3), got {image.dtype} {image.shape}")
-                yield float(t), np.ascontiguousarray(image)
+                yield float(t), np.ascontiguousarray(image), arrived
 
         return cls(produce, kind=kind, name=name, realtime=realtime, live=live, stall_timeout_s=stall_timeout_s,
                    read_ahead=read_ahead)

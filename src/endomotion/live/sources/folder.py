@@ -6,6 +6,7 @@ from __future__ import annotations
 import re
 from collections.abc import Iterator
 from pathlib import Path
+from time import perf_counter
 
 from ...errors import VideoError
 from .base import DEFAULT_FOLDER_FPS, IMAGE_SUFFIXES, FrameSource, _Ended, _Opened
@@ -42,7 +43,8 @@ def _folder_frames(images: list[Path], fps: float) -> Iterator:
 
     yield _Opened(fps)
     for i, p in enumerate(images):
+        arrived = perf_counter()  # an image in a folder is there: reading and decoding it are its decoding
         bgr = cv2.imread(str(p), cv2.IMREAD_COLOR)
         if bgr is None:
             raise _Ended(f"{p.name}: not a readable image (frame {i})")
-        yield i / fps, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        yield i / fps, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), arrived
