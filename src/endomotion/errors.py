@@ -36,6 +36,11 @@ class CheckpointError(EndomotionError):
     objects, or does not fit its network. The message names the file and the field."""
 
 
+class EvaluationError(EndomotionError):
+    """An evaluation's numbers cannot be trusted: a baseline with a non-finite mean, or files that disagree with
+    an independent recomputation. The message names the method (and the subset or file)."""
+
+
 def first_line(error: BaseException, limit: int = 160) -> str:
     """The first non-empty line of ``error``'s message (its type's name if it has none), at most ``limit``
     characters: for one-line messages that quote a third-party exception."""

@@ -61,3 +61,27 @@ def test_subset_masks_from_the_target():
     np.testing.assert_array_equal(m["anchor"], [False, True, True, True])
     np.testing.assert_array_equal(m["onset"], [False, True, False, False])  # an invalid last step is no onset
     np.testing.assert_array_equal(m["still"], [True, False, False, False])
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf")])
+def test_a_non_finite_baseline_is_an_error_naming_it(bad):
+    """A NaN or infinite baseline mean never silently leaves the best-baseline ranking."""
+    from endomotion.errors import EndomotionError, EvaluationError
+
+    per = _per()
+    per["taylor_o2"] = per["taylor_o2"].copy()
+    per["taylor_o2"][0] = bad
+    with pytest.raises(EvaluationError, match="baseline 'taylor_o2' has a non-finite mean") as e:
+        _summary(per)
+    assert isinstance(e.value, EndomotionError) and len(str(e.value).splitlines()) == 1
+
+
+def test_a_non_finite_model_is_null_and_an_empty_subset_ranks_nothing():
+    per = _per()
+    per["model"] = per["model"].copy()
+    per["model"][:] = np.nan
+    per["still"][:] = False
+    res = _summary(per)
+    json.dumps(res, allow_nan=False)
+    assert res["subsets"]["all"]["methods"]["model"]["mean"] is None
+    assert res["subsets"]["all"]["best_baseline"] == "zero" and res["subsets"]["still"]["best_baseline"] is None

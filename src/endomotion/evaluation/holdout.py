@@ -300,7 +300,7 @@ def run_holdout(folder: str | Path, estimators: list[str], cfg: HoldoutConfig | 
     """
     from ..estimation import registry
     from ..estimation.offline import EstimateConfig, estimate_db
-    from ..io.atomic import atomic_write_text
+    from ..io.atomic import atomic_write_json, atomic_write_text
     from ..io.motion_table import read_motion_table
     from ..utils.machine import machine_line
 
@@ -341,6 +341,6 @@ def run_holdout(folder: str | Path, estimators: list[str], cfg: HoldoutConfig | 
     if out is not None:
         o = Path(out)
         o.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(o / "results.json", json.dumps(res, indent=2, allow_nan=False) + "\n")
+        atomic_write_json(o / "results.json", res)
         atomic_write_text(o / "table.md", format_holdout(res))
     return res

@@ -21,7 +21,6 @@ accuracy (an estimator that always returns zero is perfectly consistent): read t
 
 from __future__ import annotations
 
-import json
 import math
 import tempfile
 import time
@@ -33,6 +32,7 @@ import torch
 
 from ..estimation.base import network_of
 from ..geometry import compose_duv, corner_norm, mean_pairwise_distance, warp_to_reference
+from ..io.atomic import finite_json as strict_json  # the package's one NaN guard; the old name stays importable
 from ..io.frames import evenly_spaced, frames_to_tensor
 from .bench import motion_gain
 
@@ -309,17 +309,6 @@ def plot_real(rows: list[RealRow], path: str | Path) -> None:
         fig.savefig(tmp, format="png")
 
 
-def strict_json(obj):
-    """``obj`` with every non-finite float replaced by ``None`` (JSON ``null``), recursively."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: strict_json(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [strict_json(v) for v in obj]
-    return obj
-
-
 def run_real_bench(paths: list[str | Path], estimators: dict[str, object], *, step: int = 5,
                    pairs: int | None = None, device: str = "cpu", agree_px: float = AGREE_PX,
                    gain_min_px: float = GAIN_MIN_PX, out: str | Path | None = None,
@@ -330,7 +319,7 @@ def run_real_bench(paths: list[str | Path], estimators: dict[str, object], *, st
     Returns:
         ``(rows, table)``.
     """
-    from ..io.atomic import atomic_write_text
+    from ..io.atomic import atomic_write_json, atomic_write_text
 
     videos = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -344,8 +333,7 @@ def run_real_bench(paths: list[str | Path], estimators: dict[str, object], *, st
     table = format_real(rows, info)
     if out is not None:
         out = Path(out)
-        doc = strict_json({"info": info, "rows": [asdict(r) for r in rows]})
-        atomic_write_text(out / "results.json", json.dumps(doc, indent=1, allow_nan=False) + "\n")
+        atomic_write_json(out / "results.json", {"info": info, "rows": [asdict(r) for r in rows]}, indent=1)
         atomic_write_text(out / "table.md", table + "\n")
         plot_real(rows, out / "real_bench.png")
     return rows, table

@@ -13,7 +13,9 @@ Every mean gets a 95 % interval from a moving-block bootstrap within videos (:mo
 method its relative difference ``model / baseline - 1`` (negative is better) to Taylor O(1) and to the subset's
 best baseline (:data:`~endomotion.evaluation.baselines.BASELINES`), each with its interval from the same
 replicates. Below :data:`~endomotion.evaluation.bootstrap.MIN_SEQUENCES` sequences an interval is ``null``. No
-value in the summary is NaN: what cannot be computed is ``null``.
+value in the summary is NaN: what cannot be computed is ``null`` (:func:`~endomotion.io.atomic.finite_json`). A
+baseline whose mean over a non-empty subset is not finite is an error (:class:`~endomotion.errors.EvaluationError`),
+never a silent gap in the best-baseline ranking.
 """
 
 from __future__ import annotations
@@ -26,8 +28,9 @@ import torch
 
 from .. import __version__
 from ..data.sequences import sigma_from_table
-from ..errors import UsageError
+from ..errors import EvaluationError, UsageError
 from ..geometry import corner_norm
+from ..io.atomic import finite_json
 from ..io.motion_table import MotionTable
 from ..io.store import FrameStore
 from .bootstrap import MIN_SEQUENCES, BlockBootstrap, percentile_interval
@@ -77,13 +80,8 @@ def subset_masks(target: np.ndarray, last: np.ndarray, last_valid: np.ndarray, s
             "still": ~anchor, "all": np.ones(len(tn), bool)}
 
 
-def _num(x) -> float | None:
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
 def _rel(a: float, b: float) -> float | None:
-    return _num(a / b - 1.0) if b and math.isfinite(b) and b != 0 else None
+    return float(a / b - 1.0) if b and math.isfinite(b) and b != 0 else None
 
 
 def _ratio_interval(a: np.ndarray, b: np.ndarray) -> list[float] | None:
@@ -104,6 +102,9 @@ def summarize(per: dict[str, np.ndarray], *, baselines: list[str], models: list[
         baselines, models: the method columns (``baselines`` a subset of :data:`BASELINES`).
         block: sequences per bootstrap block; replicates, seed: of the bootstrap.
         meta: further top-level fields (target, inputs, split, db, ...).
+
+    Raises:
+        EvaluationError: a baseline's mean over a non-empty subset is NaN or infinite.
     """
     methods = [*baselines, *models]
     values = np.stack([np.asarray(per[m], np.float64) for m in methods], axis=1)  # (S, C)
@@ -122,16 +123,19 @@ def summarize(per: dict[str, np.ndarray], *, baselines: list[str], models: list[
         n = int(mask.sum())
         with_ci = n >= MIN_SEQUENCES
         means = {m: float(values[mask, col[m]].mean()) if n else math.nan for m in methods}
-        ranked = [b for b in baselines if math.isfinite(means[b])]
-        best = min(ranked, key=lambda b: means[b]) if ranked else None
+        bad = [b for b in baselines if n and not math.isfinite(means[b])]
+        if bad:
+            raise EvaluationError(f"baseline {bad[0]!r} has a non-finite mean MPD ({means[bad[0]]}) over the {n} "
+                                  f"{s!r} sequences: its predictions hold NaN or infinity")
+        best = min(baselines, key=lambda b: means[b]) if n and baselines else None
         entry = {"n": n, "best_baseline": best, "methods": {}}
 
         rel_ci = (lambda m, b, k=k: _ratio_interval(boot[:, k, col[m]], boot[:, k, col[b]])) if with_ci else \
             (lambda m, b: None)
         for m in methods:
             v = values[mask, col[m]]
-            e = {"mean": _num(means[m]), "std": _num(v.std()) if n else None,
-                 "median": _num(np.median(v)) if n else None,
+            e = {"mean": means[m], "std": float(v.std()) if n else None,
+                 "median": float(np.median(v)) if n else None,
                  "ci95": percentile_interval(boot[:, k, col[m]]) if with_ci else None}
             if "taylor_o1" in col:
                 e["vs_taylor_o1"] = {"rel": _rel(means[m], means["taylor_o1"]),
@@ -141,7 +145,7 @@ def summarize(per: dict[str, np.ndarray], *, baselines: list[str], models: list[
                                          "ci95": rel_ci(m, best) if best else None}
             entry["methods"][m] = e
         out["subsets"][s] = entry
-    return out
+    return finite_json(out)
 
 
 def table_name(motion) -> str:
