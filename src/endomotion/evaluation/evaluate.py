@@ -32,9 +32,9 @@ from ..prediction.checkpoint import load_predictor
 from ..prediction.data import PairMotions
 from ..prediction.model import predict
 from ..prediction.module import needed_pairs
+from ..viz.tables import format_results
 from .baselines import BASELINES, baseline_predictions, fit_kalman
 from .bootstrap import block_length
-from .results_table import format_results
 from .summary import SUBSETS, sigma_for, subset_masks, summarize, table_name
 
 __all__ = ["EvaluateConfig", "EvaluationResult", "evaluate", "format_results", "write_outputs", "write_figures",

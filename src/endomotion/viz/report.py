@@ -11,10 +11,10 @@ import subprocess
 from pathlib import Path
 
 from ..errors import EndomotionError
-from ..evaluation.results_table import comparison_table, results_caption, results_counts, results_table
 from ..io.atomic import atomic_write_text
 from ..io.manifest import listed_files
 from ..utils.machine import machine_line
+from .tables import comparison_table, format_results, results_caption, results_counts, results_table
 
 __all__ = ["write_report", "library_commit", "find_figures"]
 
@@ -95,7 +95,7 @@ def _read_results(run_dir: Path) -> dict:
 
 
 def _html_results(results: dict, table_id: str) -> list[str]:
-    """Caption, results table (:mod:`~endomotion.evaluation.results_table`) and sequence counts as HTML lines."""
+    """Caption, results table (:mod:`.tables`) and sequence counts as HTML lines."""
     e = html.escape
     out = [f"<p>{e(results_caption(results))}</p>", *results_table(results).html(table_id)]
     if results.get("models"):
@@ -105,11 +105,8 @@ def _html_results(results: dict, table_id: str) -> list[str]:
 
 
 def _md_results(results: dict) -> list[str]:
-    """The same as Markdown lines."""
-    out = [results_caption(results), "", *results_table(results).markdown()]
-    if results.get("models"):
-        out += ["", *comparison_table(results).markdown()]
-    return [*out, "", results_counts(results)]
+    """The same as Markdown lines: the text of ``results.md``."""
+    return format_results(results).split("\n")
 
 
 def write_report(run_dir: Path, *, title: str = "endomotion report") -> tuple[Path, Path]:
