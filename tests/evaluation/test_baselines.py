@@ -75,3 +75,11 @@ def test_bad_shapes():
     with pytest.raises(ValueError, match="at least one"):
         fit_kalman(torch.zeros(0, 5, 4, 2), torch.zeros(0, 5, dtype=torch.bool), torch.zeros(0, 4, 2))
     assert np.isfinite(KalmanCV().predict(torch.zeros(1, 3, 4, 2)).numpy()).all()
+
+
+def test_an_exact_kalman_fit_still_predicts_finite_motions():
+    """Training motions the filter predicts exactly (residual 0) used to give r = q = 0 and NaN predictions."""
+    recall = torch.ones(6, 5, 4, 2)
+    kf, info = fit_kalman(recall, torch.ones(6, 5, dtype=torch.bool), torch.ones(6, 4, 2))
+    assert info["train_mpd"] == 0 and kf.r == 1.0 and kf.q / kf.r == info["ratio"]
+    assert torch.isfinite(kf.predict(recall)).all()

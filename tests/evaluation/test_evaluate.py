@@ -96,7 +96,32 @@ class TestKnownAnswers:
             evaluate(db, [], motion=t, config=_cfg(split="test"))
         ev = evaluate(db, [], motion=t, config=_cfg(split="test", sigma=0.5))
         assert ev.results["sigma"] == 0.5 and ev.results["sigma_source"] == "given (--sigma)"
-        assert "no train split" in ev.results["kalman"]["fitted_on"]
+        assert ev.results["kalman"]["default"] and ev.results["kalman"]["sequences"] == 0
+        assert "not fitted (no train-split video" in ev.results["kalman"]["fitted_on"]
+
+    def test_without_training_sequences_the_kalman_filter_is_the_default_never_fitted_on_scored_targets(
+            self, pred_db, tmp_path):
+        """No train split: the fixed default ratio, whatever the scored targets are (they never reach the fit),
+        said in results.json and in the caption; with a train split, fitted there."""
+        import shutil
+
+        from endomotion.evaluation.baselines import KalmanCV
+
+        db = tmp_path / "db"
+        shutil.copytree(pred_db, db)
+        m = json.loads((db / "manifest.json").read_text())
+        for e in m["videos"]:
+            e["split"] = "test"
+        (db / "manifest.json").write_text(json.dumps(m))
+        runs = [evaluate(db, [], motion=_table(db, lambda v, f, a=a: a * np.sin(f / (3 + a))),
+                         config=_cfg(split="test", sigma=0.5)) for a in (1.0, 2.0)]
+        for ev in runs:
+            k = ev.results["kalman"]
+            assert k["default"] and (k["q"], k["r"]) == (KalmanCV().q, KalmanCV().r) and k["ratio"] == pytest.approx(0.1)
+            assert "Kalman baseline not fitted" in format_results(ev.results)
+        fitted = evaluate(pred_db, [], motion=_table(pred_db, lambda v, f: np.sin(f / 4.0)), config=_cfg())
+        assert not fitted.results["kalman"]["default"] and fitted.results["kalman"]["sequences"] > 0
+        assert "Kalman" not in format_results(fitted.results).splitlines()[0]
 
 
 class TestPredictors:

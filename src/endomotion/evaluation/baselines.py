@@ -10,13 +10,15 @@ at 240x320, from the table named by ``inputs``) and predict the cumulative motio
 * ``kalman``: a constant-velocity Kalman filter run over all recall motions, each of the 8 corner coordinates
   on its own, predicting ``x + k v`` for preview step ``k`` (the smoother's last state equals the filter's, so
   filtering is enough). Its one free parameter, the ratio of process to measurement noise, is fitted on the
-  training split (:func:`fit_kalman`); missing (invalid) recall motions are skipped, not zero-filled.
+  training split (:func:`fit_kalman`), or, without training sequences, kept at the default of :class:`KalmanCV`
+  (never fitted on the scored sequences); missing (invalid) recall motions are skipped, not zero-filled.
 
 The *best baseline* of a subset is the one of :data:`BASELINES` with the lowest mean MPD there.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -92,7 +94,7 @@ def fit_kalman(recall: Tensor, valid: Tensor, target: Tensor) -> tuple[KalmanCV,
 
     The ratio is the one of a log grid (1e-4 .. 1e2) with the lowest mean MPD between the one-step prediction
     and ``target``; ``r`` is then set to that filter's mean squared one-step residual per coordinate (a scale,
-    reported only: the predicted mean depends on ``q / r`` alone).
+    reported only: the predicted mean depends on ``q / r`` alone), 1 where that residual is 0 (an exact fit).
 
     Args:
         recall: ``(S, K, 4, 2)`` recall motions of the training sequences (the same source as at evaluation).
@@ -110,6 +112,8 @@ def fit_kalman(recall: Tensor, valid: Tensor, target: Tensor) -> tuple[KalmanCV,
     ratio = float(_RATIOS[best])
     resid = KalmanCV(q=ratio, r=1.0).predict(recall, valid)[:, 0].double() - target.double()
     r = float(resid.pow(2).mean())
+    if not (math.isfinite(r) and r > 0):  # an exact fit: any scale gives the same mean, and r = 0 would be 0 / 0
+        r = 1.0
     kf = KalmanCV(q=ratio * r, r=r)
     return kf, {"ratio": ratio, "q": kf.q, "r": kf.r, "sequences": int(len(recall)), "train_mpd": scores[best]}
 

@@ -33,7 +33,7 @@ from ..prediction.data import PairMotions
 from ..prediction.model import predict
 from ..prediction.module import needed_pairs
 from ..viz.tables import format_results
-from .baselines import BASELINES, baseline_predictions, fit_kalman
+from .baselines import BASELINES, KalmanCV, baseline_predictions, fit_kalman
 from .bootstrap import block_length
 from .summary import SUBSETS, sigma_for, subset_masks, summarize, table_name
 
@@ -108,12 +108,15 @@ def _spec(models: list, cfg: EvaluateConfig) -> SequenceSpec:
     return SequenceSpec(int(n), int(mprev), int(dn), int(dn))
 
 
-def _fit_kalman(db: FrameStore, spec: SequenceSpec, inputs: MotionTable, inputs_name: str, recall: np.ndarray,
-                recall_valid: np.ndarray, seed: int):
+def _fit_kalman(db: FrameStore, spec: SequenceSpec, inputs: MotionTable, inputs_name: str, seed: int):
     """The Kalman baseline fitted on the training split's sequences of the inputs table (predicting its next
-    motion), or, without a training split, on the evaluated recall motions alone (never on the target)."""
+    motion). Without training sequences (no train split, or none of its videos in the inputs table, or none long
+    enough) the filter keeps its fixed default noise ratio: it is never fitted on the evaluated split, whose
+    recall motions hold the neighbouring scored sequences' targets (``dc = dn``). ``info["default"]`` says which;
+    ``info["fitted_on"]`` says it in words (results.json and the caption)."""
     r = spec.recall - 1
     train = [e.id for e in db.videos("train") if e.id in set(inputs.videos())]
+    why = f"no train-split video in {inputs_name}" if not train else f"no train-split sequence of {inputs_name}"
     if train:
         try:
             idx = SequenceIndex.build(db, train, spec)
@@ -127,13 +130,12 @@ def _fit_kalman(db: FrameStore, spec: SequenceSpec, inputs: MotionTable, inputs_
                     keep = np.sort(np.random.default_rng(seed).choice(keep, _KALMAN_FIT_MAX, replace=False))
                 kf, info = fit_kalman(torch.from_numpy(np.nan_to_num(duv[keep, :r])), torch.from_numpy(valid[keep, :r]),
                                       torch.from_numpy(duv[keep, r]))
-                return kf, {**info, "fitted_on": f"train split of {inputs_name}"}
-    keep = np.flatnonzero(recall_valid[:, -4:].all(1))
-    if keep.size == 0:
-        raise EndomotionError("no sequence with 4 valid recall motions to fit the Kalman baseline on")
-    kf, info = fit_kalman(torch.from_numpy(np.nan_to_num(recall[keep, :-1])), torch.from_numpy(recall_valid[keep, :-1]),
-                          torch.from_numpy(recall[keep, -1]))
-    return kf, {**info, "fitted_on": "the evaluated split's recall motions (no train split; never the target)"}
+                return kf, {**info, "default": False, "fitted_on": f"train split of {inputs_name}"}
+            why = f"no train-split sequence of {inputs_name} with 4 valid motions"
+    kf = KalmanCV()
+    ratio = kf.q / kf.r
+    return kf, {"ratio": ratio, "q": kf.q, "r": kf.r, "sequences": 0, "train_mpd": None, "default": True,
+                "fitted_on": f"not fitted ({why}): the fixed default ratio q/r = {ratio:g}, never the evaluated split"}
 
 
 def _table_predictions(name: str, table: MotionTable, index: SequenceIndex) -> torch.Tensor:
@@ -224,7 +226,7 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
     uses_history = any(m.history for m, _ in models)
     k0 = needed_pairs(spec.recall, spec.preview, uses_history)[0]
     ok = tgt_valid[:, r:].all(1) & recall_valid[:, k0:].all(1)
-    kalman, kalman_info = _fit_kalman(db, spec, in_table, in_label, recall[ok], recall_valid[ok], cfg.seed)
+    kalman, kalman_info = _fit_kalman(db, spec, in_table, in_label, cfg.seed)
     # from here on only the scored sequences
     index = SequenceIndex(spec, index.video[ok], index.start[ok], index.frames)
     if len(index) == 0:

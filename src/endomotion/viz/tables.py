@@ -121,7 +121,8 @@ def comparison_table(results: dict) -> ResultsTable:
 
 
 def results_caption(results: dict) -> str:
-    """What the tables measure: target, inputs, split, σ and its source, and how the intervals were made."""
+    """What the tables measure: target, inputs, split, σ and its source, how the intervals were made, and, when
+    the Kalman baseline kept its default noise ratio (no training sequences), that it was not fitted."""
     target = results.get("target", "?")
     inputs = results.get("inputs", "estimator")
     seen = ("recall motions from the estimator (as deployed)" if inputs == "estimator"
@@ -132,8 +133,11 @@ def results_caption(results: dict) -> str:
     how = (f"; 95 % intervals: {iv.get('method', '?')}, blocks of {iv.get('block_sequences', '?')} sequences, "
            f"{iv.get('replicates', '?')} replicates (none below {iv.get('min_sequences', '?')} sequences)"
            if iv else "")
+    kalman = results.get("kalman") or {}
+    kf = (f"; Kalman baseline {kalman.get('fitted_on', 'not fitted: its default noise ratio')}"
+          if isinstance(kalman, dict) and kalman.get("default") else "")
     return (f"MPD in px at 240x320 against the {target} on split {results.get('split', '?')!r}, {seen}; "
-            f"sigma {sigma} px ({results.get('sigma_source', '?')}){how}")
+            f"sigma {sigma} px ({results.get('sigma_source', '?')}){how}{kf}")
 
 
 def results_counts(results: dict) -> str:
