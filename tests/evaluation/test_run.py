@@ -1,5 +1,6 @@
 """`run_evaluation`: the evaluate -> figures -> report flow of the CLI and the demo, and the typed result."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -127,3 +128,60 @@ class TestFreshOutputs:
                    "--motion", str(pred_db / "truth.parquet"), "--out", str(used)])
         err = capsys.readouterr().err.strip()
         assert rc != 0 and len(err.splitlines()) == 1 and "--overwrite" in err and "Traceback" not in err
+
+
+class TestPredictorRunsOnce:
+    """run_evaluation with the vs-estimator pass runs the predictor once per sequence, not once per pass."""
+
+    @pytest.fixture
+    def gappy(self, pred_db, tmp_path):
+        """pred_db whose truth lacks some pairs (so the vs-estimator pass scores sequences the truth pass does
+        not) and an estimator table at half the truth."""
+        import shutil
+
+        from endomotion.io.motion_table import MotionTable, read_motion_table, write_motion_table
+
+        db = tmp_path / "db"
+        shutil.copytree(pred_db, db)
+        t = read_motion_table(db / "truth.parquet")
+        write_motion_table(tmp_path / "est.parquet", MotionTable(t.video, t.frame, t.step, t.duv * 0.5, t.valid))
+        valid = t.valid.copy()
+        valid[(t.video == "synth_000") & (t.frame % 14 == 0)] = False  # _config scores the train split
+        duv = t.duv.copy()
+        duv[~valid] = np.nan
+        write_motion_table(db / "truth.parquet", MotionTable(t.video, t.frame, t.step, duv, valid))
+        return db, tmp_path / "est.parquet"
+
+    @staticmethod
+    def _counted(monkeypatch):
+        import endomotion.evaluation.evaluate as ev_mod
+
+        calls = []
+        real = ev_mod.predict
+
+        def counting(model, recall, *a, **kw):
+            calls.append(len(recall))
+            return real(model, recall, *a, **kw)
+
+        monkeypatch.setattr(ev_mod, "predict", counting)
+        return calls
+
+    @pytest.mark.slow
+    @pytest.mark.parametrize("inputs", ["estimator", "target"])  # target: a model without history is reused too
+    def test_once_per_sequence(self, gappy, ckpt, tmp_path, monkeypatch, inputs):
+        db, est = gappy
+        calls = self._counted(monkeypatch)
+        cfg = _config(target="truth", inputs=inputs)
+        run = run_evaluation(db, [ckpt], motion=est, out=tmp_path / "e", config=cfg, also_vs_estimator=True,
+                             report=False)
+        a, b = run.evaluation, run.further["vs_estimator"]
+        keys = lambda e: set(zip(e.per_sequence["video"].tolist(), e.per_sequence["frame"].tolist()))
+        assert keys(b) - keys(a), "the fixture should give the second pass sequences the first lacks"
+        assert sum(calls) == len(keys(a) | keys(b))  # each distinct sequence through the network once
+        calls.clear()
+        fresh = evaluate(db, [ckpt], motion=est, config=dataclasses.replace(cfg, target="estimator"))
+        assert sum(calls) == len(keys(b))
+        torch.testing.assert_close(b.predictions["r18"], fresh.predictions["r18"], atol=1e-5, rtol=1e-5)
+        for k in fresh.per_sequence:
+            if k != "r18":
+                np.testing.assert_array_equal(b.per_sequence[k], fresh.per_sequence[k])

@@ -154,18 +154,35 @@ def _table_predictions(name: str, table: MotionTable, index: SequenceIndex) -> t
     return torch.from_numpy(np.nan_to_num(duv))
 
 
-def _reused_predictions(reuse: EvaluationResult | None, name: str, keys: list[tuple[str, int]],
-                        inputs: str) -> torch.Tensor | None:
-    """``name``'s predictions for the sequences ``keys`` ``(video, last recall frame)`` from an earlier evaluation
-    with the same recall inputs, or None when it lacks any of them."""
-    if reuse is None or name not in reuse.predictions or reuse.results.get("inputs") != inputs:
-        return None
+def _reused_predictions(reuse: EvaluationResult | None, name: str, keys: list[tuple[str, int]], inputs: str,
+                        history: bool) -> tuple[torch.Tensor | None, np.ndarray]:
+    """``name``'s predictions for the sequences ``keys`` ``(video, last recall frame)`` that an earlier evaluation
+    has, and the positions in ``keys`` of those it lacks (all of them when nothing can be reused). A model with
+    ``history`` is reused only from an evaluation with the same recall ``inputs``; one without sees frames only."""
+    everything = np.arange(len(keys))
+    if reuse is None or name not in reuse.predictions or (history and reuse.results.get("inputs") != inputs):
+        return None, everything
     per = reuse.per_sequence
     row = {(str(v), int(f)): i for i, (v, f) in enumerate(zip(per["video"], per["frame"]))}
-    idx = [row.get(k) for k in keys]
-    if any(i is None for i in idx):
-        return None
-    return reuse.predictions[name][torch.as_tensor(idx, dtype=torch.long)]
+    idx = [row.get(k, -1) for k in keys]
+    found = torch.as_tensor([max(i, 0) for i in idx], dtype=torch.long)
+    return reuse.predictions[name][found], np.flatnonzero(np.asarray(idx) < 0)
+
+
+def _run_model(model, meta: dict, db_root, index: SequenceIndex, recall: torch.Tensor,
+               cfg: EvaluateConfig) -> torch.Tensor:
+    """``(S, M, 4, 2)`` predictions of ``model`` for the sequences of ``index`` (their recall motions ``recall``)."""
+    size = tuple(meta.get("input_size", WORK_SIZE))
+    ds = SequenceDataset(db_root, index, np.zeros(len(index), bool), input_size=size)
+    preds = []
+    with torch.inference_mode():
+        done = 0
+        for batch in DataLoader(ds, batch_size=cfg.batch_size, num_workers=cfg.num_workers):
+            x = batch["recall"].to(cfg.device).float().div_(255.0)
+            h = recall[done : done + len(x)]
+            done += len(x)
+            preds.append(predict(model, x, h, size).float().cpu())
+    return torch.cat(preds)
 
 
 def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str | Path | MotionTable,
@@ -179,9 +196,10 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
             (default: its file name).
         tables: further methods given as motion tables (name -> table): the prediction for a sequence is the table's
             motion from its last recall frame at step ``dn`` (e.g. an external method's output, or an oracle).
-        reuse: an earlier evaluation of the same checkpoints on the same DB with the same recall inputs (another
-            target, say): a model's predictions are taken from it when it has every scored sequence (matched by
-            video and last recall frame, under the same name), instead of running the model again.
+        reuse: an earlier evaluation of the same checkpoints on the same DB (another target, say): a model's
+            predictions of the sequences it scored (matched by video and last recall frame, under the same name)
+            are taken from it, and the model runs only on the sequences it lacks; a model with history only when
+            the recall inputs are the same (one without history sees frames only).
 
     Returns:
         An :class:`EvaluationResult` over the scored sequences (target and needed recall motions valid).
@@ -249,21 +267,16 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
     keys = list(zip(index.video.astype(str).tolist(), spec.last_recall(index.start).astype(int).tolist()))
     for j, (model, meta) in enumerate(models):
         name = names[j] if j < len(names) else meta["backbone"]
-        earlier = _reused_predictions(reuse, name, keys, inputs)
-        if earlier is not None:
-            add(name, earlier)
-            continue
-        size = tuple(meta.get("input_size", WORK_SIZE))
-        ds = SequenceDataset(db_root, index, np.zeros(len(index), bool), input_size=size)
-        preds = []
-        with torch.inference_mode():
-            done = 0
-            for batch in DataLoader(ds, batch_size=cfg.batch_size, num_workers=cfg.num_workers):
-                x = batch["recall"].to(cfg.device).float().div_(255.0)
-                h = recall_t[done : done + len(x)]
-                done += len(x)
-                preds.append(predict(model, x, h, size).float().cpu())
-        add(name, torch.cat(preds))
+        pred, missing = _reused_predictions(reuse, name, keys, inputs, bool(model.history))
+        if missing.size:  # run the model on the sequences no earlier evaluation has, once each
+            sub = SequenceIndex(spec, index.video[missing], index.start[missing], index.frames)
+            fresh = _run_model(model, meta, db_root, sub, recall_t[torch.from_numpy(missing)], cfg)
+            if pred is None:
+                pred = fresh
+            else:
+                pred = pred.float().clone()
+                pred[torch.from_numpy(missing)] = fresh
+        add(name, pred)
     for name, t in (tables or {}).items():
         t = t if isinstance(t, MotionTable) else read_motion_table(t)
         add(name, _table_predictions(name, t, index))
