@@ -289,7 +289,8 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
                         sigma_source=sigma_source, block=block_length((spec.length - 1) * spec.dn, spec.dc),
                         replicates=cfg.bootstrap, seed=cfg.seed, target=cfg.target, inputs=inputs,
                         perfect_inputs=inputs == "target" and cfg.target == "truth", split=cfg.split, db=str(db_root),
-                        spec={"recall": spec.recall, "preview": spec.preview, "dn": spec.dn, "dc": spec.dc},
+                        spec={"recall": spec.recall, "preview": spec.preview, "dn": spec.dn, "dc": spec.dc,
+                              "history": uses_history},
                         kalman=kalman_info)
     return EvaluationResult(per_sequence=per, predictions=predictions, target=target, index=index, results=results)
 
