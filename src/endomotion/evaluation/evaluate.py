@@ -32,9 +32,9 @@ from ..prediction.checkpoint import load_predictor
 from ..prediction.data import PairMotions
 from ..prediction.model import predict
 from ..prediction.module import needed_pairs
-from .baselines import BASELINES, baseline_predictions, fit_kalman
+from ..viz.tables import format_results
+from .baselines import BASELINES, KalmanCV, baseline_predictions, fit_kalman
 from .bootstrap import block_length
-from .results_table import format_results
 from .summary import SUBSETS, sigma_for, subset_masks, summarize, table_name
 
 __all__ = ["EvaluateConfig", "EvaluationResult", "evaluate", "format_results", "write_outputs", "write_figures",
@@ -108,12 +108,15 @@ def _spec(models: list, cfg: EvaluateConfig) -> SequenceSpec:
     return SequenceSpec(int(n), int(mprev), int(dn), int(dn))
 
 
-def _fit_kalman(db: FrameStore, spec: SequenceSpec, inputs: MotionTable, inputs_name: str, recall: np.ndarray,
-                recall_valid: np.ndarray, seed: int):
+def _fit_kalman(db: FrameStore, spec: SequenceSpec, inputs: MotionTable, inputs_name: str, seed: int):
     """The Kalman baseline fitted on the training split's sequences of the inputs table (predicting its next
-    motion), or, without a training split, on the evaluated recall motions alone (never on the target)."""
+    motion). Without training sequences (no train split, or none of its videos in the inputs table, or none long
+    enough) the filter keeps its fixed default noise ratio: it is never fitted on the evaluated split, whose
+    recall motions hold the neighbouring scored sequences' targets (``dc = dn``). ``info["default"]`` says which;
+    ``info["fitted_on"]`` says it in words (results.json and the caption)."""
     r = spec.recall - 1
     train = [e.id for e in db.videos("train") if e.id in set(inputs.videos())]
+    why = f"no train-split video in {inputs_name}" if not train else f"no train-split sequence of {inputs_name}"
     if train:
         try:
             idx = SequenceIndex.build(db, train, spec)
@@ -127,13 +130,12 @@ def _fit_kalman(db: FrameStore, spec: SequenceSpec, inputs: MotionTable, inputs_
                     keep = np.sort(np.random.default_rng(seed).choice(keep, _KALMAN_FIT_MAX, replace=False))
                 kf, info = fit_kalman(torch.from_numpy(np.nan_to_num(duv[keep, :r])), torch.from_numpy(valid[keep, :r]),
                                       torch.from_numpy(duv[keep, r]))
-                return kf, {**info, "fitted_on": f"train split of {inputs_name}"}
-    keep = np.flatnonzero(recall_valid[:, -4:].all(1))
-    if keep.size == 0:
-        raise EndomotionError("no sequence with 4 valid recall motions to fit the Kalman baseline on")
-    kf, info = fit_kalman(torch.from_numpy(np.nan_to_num(recall[keep, :-1])), torch.from_numpy(recall_valid[keep, :-1]),
-                          torch.from_numpy(recall[keep, -1]))
-    return kf, {**info, "fitted_on": "the evaluated split's recall motions (no train split; never the target)"}
+                return kf, {**info, "default": False, "fitted_on": f"train split of {inputs_name}"}
+            why = f"no train-split sequence of {inputs_name} with 4 valid motions"
+    kf = KalmanCV()
+    ratio = kf.q / kf.r
+    return kf, {"ratio": ratio, "q": kf.q, "r": kf.r, "sequences": 0, "train_mpd": None, "default": True,
+                "fitted_on": f"not fitted ({why}): the fixed default ratio q/r = {ratio:g}, never the evaluated split"}
 
 
 def _table_predictions(name: str, table: MotionTable, index: SequenceIndex) -> torch.Tensor:
@@ -152,18 +154,35 @@ def _table_predictions(name: str, table: MotionTable, index: SequenceIndex) -> t
     return torch.from_numpy(np.nan_to_num(duv))
 
 
-def _reused_predictions(reuse: EvaluationResult | None, name: str, keys: list[tuple[str, int]],
-                        inputs: str) -> torch.Tensor | None:
-    """``name``'s predictions for the sequences ``keys`` ``(video, last recall frame)`` from an earlier evaluation
-    with the same recall inputs, or None when it lacks any of them."""
-    if reuse is None or name not in reuse.predictions or reuse.results.get("inputs") != inputs:
-        return None
+def _reused_predictions(reuse: EvaluationResult | None, name: str, keys: list[tuple[str, int]], inputs: str,
+                        history: bool) -> tuple[torch.Tensor | None, np.ndarray]:
+    """``name``'s predictions for the sequences ``keys`` ``(video, last recall frame)`` that an earlier evaluation
+    has, and the positions in ``keys`` of those it lacks (all of them when nothing can be reused). A model with
+    ``history`` is reused only from an evaluation with the same recall ``inputs``; one without sees frames only."""
+    everything = np.arange(len(keys))
+    if reuse is None or name not in reuse.predictions or (history and reuse.results.get("inputs") != inputs):
+        return None, everything
     per = reuse.per_sequence
     row = {(str(v), int(f)): i for i, (v, f) in enumerate(zip(per["video"], per["frame"]))}
-    idx = [row.get(k) for k in keys]
-    if any(i is None for i in idx):
-        return None
-    return reuse.predictions[name][torch.as_tensor(idx, dtype=torch.long)]
+    idx = [row.get(k, -1) for k in keys]
+    found = torch.as_tensor([max(i, 0) for i in idx], dtype=torch.long)
+    return reuse.predictions[name][found], np.flatnonzero(np.asarray(idx) < 0)
+
+
+def _run_model(model, meta: dict, db_root, index: SequenceIndex, recall: torch.Tensor,
+               cfg: EvaluateConfig) -> torch.Tensor:
+    """``(S, M, 4, 2)`` predictions of ``model`` for the sequences of ``index`` (their recall motions ``recall``)."""
+    size = tuple(meta.get("input_size", WORK_SIZE))
+    ds = SequenceDataset(db_root, index, np.zeros(len(index), bool), input_size=size)
+    preds = []
+    with torch.inference_mode():
+        done = 0
+        for batch in DataLoader(ds, batch_size=cfg.batch_size, num_workers=cfg.num_workers):
+            x = batch["recall"].to(cfg.device).float().div_(255.0)
+            h = recall[done : done + len(x)]
+            done += len(x)
+            preds.append(predict(model, x, h, size).float().cpu())
+    return torch.cat(preds)
 
 
 def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str | Path | MotionTable,
@@ -177,9 +196,10 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
             (default: its file name).
         tables: further methods given as motion tables (name -> table): the prediction for a sequence is the table's
             motion from its last recall frame at step ``dn`` (e.g. an external method's output, or an oracle).
-        reuse: an earlier evaluation of the same checkpoints on the same DB with the same recall inputs (another
-            target, say): a model's predictions are taken from it when it has every scored sequence (matched by
-            video and last recall frame, under the same name), instead of running the model again.
+        reuse: an earlier evaluation of the same checkpoints on the same DB (another target, say): a model's
+            predictions of the sequences it scored (matched by video and last recall frame, under the same name)
+            are taken from it, and the model runs only on the sequences it lacks; a model with history only when
+            the recall inputs are the same (one without history sees frames only).
 
     Returns:
         An :class:`EvaluationResult` over the scored sequences (target and needed recall motions valid).
@@ -224,7 +244,7 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
     uses_history = any(m.history for m, _ in models)
     k0 = needed_pairs(spec.recall, spec.preview, uses_history)[0]
     ok = tgt_valid[:, r:].all(1) & recall_valid[:, k0:].all(1)
-    kalman, kalman_info = _fit_kalman(db, spec, in_table, in_label, recall[ok], recall_valid[ok], cfg.seed)
+    kalman, kalman_info = _fit_kalman(db, spec, in_table, in_label, cfg.seed)
     # from here on only the scored sequences
     index = SequenceIndex(spec, index.video[ok], index.start[ok], index.frames)
     if len(index) == 0:
@@ -247,21 +267,16 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
     keys = list(zip(index.video.astype(str).tolist(), spec.last_recall(index.start).astype(int).tolist()))
     for j, (model, meta) in enumerate(models):
         name = names[j] if j < len(names) else meta["backbone"]
-        earlier = _reused_predictions(reuse, name, keys, inputs)
-        if earlier is not None:
-            add(name, earlier)
-            continue
-        size = tuple(meta.get("input_size", WORK_SIZE))
-        ds = SequenceDataset(db_root, index, np.zeros(len(index), bool), input_size=size)
-        preds = []
-        with torch.inference_mode():
-            done = 0
-            for batch in DataLoader(ds, batch_size=cfg.batch_size, num_workers=cfg.num_workers):
-                x = batch["recall"].to(cfg.device).float().div_(255.0)
-                h = recall_t[done : done + len(x)]
-                done += len(x)
-                preds.append(predict(model, x, h, size).float().cpu())
-        add(name, torch.cat(preds))
+        pred, missing = _reused_predictions(reuse, name, keys, inputs, bool(model.history))
+        if missing.size:  # run the model on the sequences no earlier evaluation has, once each
+            sub = SequenceIndex(spec, index.video[missing], index.start[missing], index.frames)
+            fresh = _run_model(model, meta, db_root, sub, recall_t[torch.from_numpy(missing)], cfg)
+            if pred is None:
+                pred = fresh
+            else:
+                pred = pred.float().clone()
+                pred[torch.from_numpy(missing)] = fresh
+        add(name, pred)
     for name, t in (tables or {}).items():
         t = t if isinstance(t, MotionTable) else read_motion_table(t)
         add(name, _table_predictions(name, t, index))
@@ -274,7 +289,8 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
                         sigma_source=sigma_source, block=block_length((spec.length - 1) * spec.dn, spec.dc),
                         replicates=cfg.bootstrap, seed=cfg.seed, target=cfg.target, inputs=inputs,
                         perfect_inputs=inputs == "target" and cfg.target == "truth", split=cfg.split, db=str(db_root),
-                        spec={"recall": spec.recall, "preview": spec.preview, "dn": spec.dn, "dc": spec.dc},
+                        spec={"recall": spec.recall, "preview": spec.preview, "dn": spec.dn, "dc": spec.dc,
+                              "history": uses_history},
                         kalman=kalman_info)
     return EvaluationResult(per_sequence=per, predictions=predictions, target=target, index=index, results=results)
 
