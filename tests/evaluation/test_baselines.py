@@ -1,10 +1,12 @@
-"""The baselines: known answers of zero / Taylor O(0)-O(2), the constant-velocity Kalman filter and its fit."""
+"""The baselines: known answers of zero / Taylor O(0)-O(2), the constant-velocity Kalman filter and its fit, the
+fitted autoregression."""
 
 import numpy as np
 import pytest
 import torch
 
-from endomotion.evaluation.baselines import BASELINES, KalmanCV, baseline_predictions, fit_kalman
+from endomotion.evaluation.baselines import BASELINES, ARMotion, KalmanCV, baseline_predictions, fit_ar, fit_kalman
+from endomotion.prediction.taylor import linear_extrapolation, taylor
 
 
 def _pan(x: torch.Tensor) -> torch.Tensor:
@@ -83,3 +85,40 @@ def test_an_exact_kalman_fit_still_predicts_finite_motions():
     kf, info = fit_kalman(recall, torch.ones(6, 5, dtype=torch.bool), torch.ones(6, 4, 2))
     assert info["train_mpd"] == 0 and kf.r == 1.0 and kf.q / kf.r == info["ratio"]
     assert torch.isfinite(kf.predict(recall)).all()
+
+
+class TestAR:
+    def test_fit_recovers_a_damped_repeat_last(self):
+        """Motions of an AR(1) with a = 0.4 and unit noise: the fit finds a within 0.03, keeps order 1 (the higher
+        orders gain less than the parsimony share) and beats zero and Taylor O(0) on held-out sequences."""
+        g = torch.Generator().manual_seed(0)
+        n, k = 4000, 14
+        d = torch.zeros(n, k, dtype=torch.float64)
+        d[:, 0] = torch.randn(n, generator=g, dtype=torch.float64)
+        for t in range(1, k):
+            d[:, t] = 0.4 * d[:, t - 1] + torch.randn(n, generator=g, dtype=torch.float64)
+        x = _pan(d)
+        ok = torch.ones(n, k - 1, dtype=torch.bool)
+        ar, info = fit_ar(x[:3000, :-1], ok[:3000], x[:3000, -1])
+        assert info["order"] == 1 and abs(ar.coef[0] - 0.4) < 0.03 and info["sequences"] == 3000
+        out = baseline_predictions(x[3000:, :-1], ok[3000:], 1, KalmanCV(), ar=ar)
+        err = {m: (out[m][:, 0] - x[3000:, -1]).norm(dim=-1).mean().item() for m in ("ar", "zero", "taylor_o0")}
+        assert err["ar"] < err["zero"] < err["taylor_o0"]
+
+    def test_linear_extrapolation_known_answers(self):
+        k = torch.arange(13, dtype=torch.float64)
+        rec = _pan(torch.stack([1 + 0.5 * k, 3 - 0.25 * k + 0.1 * k**2]))
+        for order, coef in ((0, (1.0,)), (1, (2.0, -1.0)), (2, (2.5, -2.0, 0.5))):  # Taylor as an AR
+            torch.testing.assert_close(linear_extrapolation(rec, coef, 3), taylor(rec, order, 3), atol=1e-9, rtol=0)
+        torch.testing.assert_close(linear_extrapolation(rec, (0.5,))[:, 0], 0.5 * rec[:, -1])
+        assert ARMotion().predict(rec).abs().max() == 0  # the unfitted default: no motion
+
+    def test_bad_input(self):
+        with pytest.raises(ValueError, match="1 to 3"):
+            linear_extrapolation(torch.zeros(1, 5, 4, 2), (1, 2, 3, 4))
+        with pytest.raises(ValueError, match="finite"):
+            linear_extrapolation(torch.zeros(1, 5, 4, 2), (float("nan"),))
+        with pytest.raises(ValueError, match="needs 3 past motions"):
+            linear_extrapolation(torch.zeros(1, 2, 4, 2), (1, 0, 0))
+        with pytest.raises(ValueError, match="at least one"):
+            fit_ar(torch.zeros(0, 5, 4, 2), torch.zeros(0, 5, dtype=torch.bool), torch.zeros(0, 4, 2))

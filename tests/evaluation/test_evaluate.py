@@ -98,6 +98,8 @@ class TestKnownAnswers:
         assert ev.results["sigma"] == 0.5 and ev.results["sigma_source"] == "given (--sigma)"
         assert ev.results["kalman"]["default"] and ev.results["kalman"]["sequences"] == 0
         assert "not fitted (no train-split video" in ev.results["kalman"]["fitted_on"]
+        assert ev.results["ar"]["default"] and ev.results["ar"]["coef"] == [0.0]  # no motion, never the scored split
+        np.testing.assert_allclose(ev.per_sequence["ar"], ev.per_sequence["zero"])
 
     def test_without_training_sequences_the_kalman_filter_is_the_default_never_fitted_on_scored_targets(
             self, pred_db, tmp_path):
@@ -121,6 +123,7 @@ class TestKnownAnswers:
             assert "Kalman baseline not fitted" in format_results(ev.results)
         fitted = evaluate(pred_db, [], motion=_table(pred_db, lambda v, f: np.sin(f / 4.0)), config=_cfg())
         assert not fitted.results["kalman"]["default"] and fitted.results["kalman"]["sequences"] > 0
+        assert not fitted.results["ar"]["default"] and fitted.results["ar"]["fitted_on"] == "train split of the given motion table"
         assert "Kalman" not in format_results(fitted.results).splitlines()[0]
 
 

@@ -49,7 +49,7 @@ def test_agrees_with_the_evaluation(evaluated, pred_db):
     assert rec.keys() == list(zip(ev.per_sequence["video"].tolist(), ev.per_sequence["frame"].tolist()))
     assert rec.sigma == pytest.approx(ev.results["sigma"]) and not rec.kalman["default"]
     got = recompute(pred_db, est, out / "per_sequence.parquet")
-    for k in ("zero", "taylor_o0", "taylor_o1", "taylor_o2", "kalman"):
+    for k in ("zero", "taylor_o0", "taylor_o1", "taylor_o2", "kalman", "ar"):
         assert got[k] == pytest.approx(ev.per_sequence[k], abs=1e-3)
     assert (got["anchor"] == ev.per_sequence["anchor"]).all() and (got["onset"] == ev.per_sequence["onset"]).all()
 
@@ -75,7 +75,7 @@ def test_a_dropped_sequence_in_both_files_is_detected(evaluated, tmp_path):
         check_evaluation(out, motion=est)
 
 
-@pytest.mark.parametrize("method", ["taylor_o2", "kalman", "zero"])
+@pytest.mark.parametrize("method", ["taylor_o2", "kalman", "zero", "ar"])
 def test_a_changed_baseline_mean_is_detected(evaluated, tmp_path, method):
     out, est = _copy(evaluated, tmp_path)
     res = json.loads((out / "results.json").read_text())
@@ -91,10 +91,11 @@ def test_a_changed_kalman_fit_and_a_learned_methods_missing_values_are_detected(
     out, est = _copy(evaluated, tmp_path)
     res = json.loads((out / "results.json").read_text())
     res["kalman"]["sequences"] += 1
+    res["ar"]["coef"][0] += 0.01
     (out / "results.json").write_text(json.dumps(res))
     t = pq.read_table(out / "per_sequence.parquet").to_pydict()
     t["oracle"][2] = float("nan")
     pq.write_table(pa.table({k: pa.array(np.asarray(v)) for k, v in t.items()}), out / "per_sequence.parquet")
     with pytest.raises(RecomputeMismatch) as e:
         check_evaluation(out, motion=est)
-    assert "kalman fit" in str(e.value) and "oracle: 1 non-finite" in str(e.value)
+    assert "kalman fit" in str(e.value) and "ar fit" in str(e.value) and "oracle: 1 non-finite" in str(e.value)

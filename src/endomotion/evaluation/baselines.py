@@ -1,6 +1,6 @@
 """The baselines every evaluation reports: predictors of the next camera motion from the past motions alone.
 
-All five see exactly what a learned predictor with history sees (the recall motions ``(S, N - 1, 4, 2)``, pixels
+All six see exactly what a learned predictor with history sees (the recall motions ``(S, N - 1, 4, 2)``, pixels
 at 240x320, from the table named by ``inputs``) and predict the cumulative motions ``(S, M, 4, 2)``:
 
 * ``zero``: no motion (the camera stays where it is).
@@ -27,11 +27,11 @@ from torch import Tensor
 
 from .. import WORK_SIZE
 from ..geometry import compose_sequence, mean_pairwise_distance
-from ..prediction.taylor import taylor
+from ..prediction.taylor import linear_extrapolation, taylor
 
-__all__ = ["BASELINES", "KalmanCV", "fit_kalman", "baseline_predictions"]
+__all__ = ["BASELINES", "KalmanCV", "fit_kalman", "ARMotion", "fit_ar", "baseline_predictions"]
 
-BASELINES: tuple[str, ...] = ("zero", "taylor_o0", "taylor_o1", "taylor_o2", "kalman")
+BASELINES: tuple[str, ...] = ("zero", "taylor_o0", "taylor_o1", "taylor_o2", "kalman", "ar")
 """Names of the baselines, in the order of the tables."""
 
 _RATIOS = np.logspace(-4, 2, 25)   # candidate process / measurement noise ratios of fit_kalman
@@ -118,8 +118,68 @@ def fit_kalman(recall: Tensor, valid: Tensor, target: Tensor) -> tuple[KalmanCV,
     return kf, {"ratio": ratio, "q": kf.q, "r": kf.r, "sequences": int(len(recall)), "train_mpd": scores[best]}
 
 
+@dataclass(frozen=True)
+class ARMotion:
+    """The ``ar`` baseline: ``d_{K+1} = sum_j coef[j] d_{K-j}`` (:func:`~endomotion.prediction.taylor.
+    linear_extrapolation`). The default ``(0.0,)`` predicts no motion (the unfitted baseline)."""
+
+    coef: tuple[float, ...] = (0.0,)
+
+    def predict(self, recall: Tensor, steps: int = 1, size: tuple[int, int] = WORK_SIZE) -> Tensor:
+        """``(S, M, 4, 2)`` from the recall motions ``(S, K, 4, 2)`` (px; zero where invalid)."""
+        return linear_extrapolation(recall, self.coef, steps, size)
+
+
+AR_ORDERS = (1, 2, 3)
+"""The orders :func:`fit_ar` tries."""
+AR_PARSIMONY = 0.005
+""":func:`fit_ar` keeps the lowest order whose training MPD is within this share of the best order's."""
+
+
+def fit_ar(recall: Tensor, valid: Tensor, target: Tensor) -> tuple[ARMotion, dict]:
+    """Fit :class:`ARMotion` on training sequences: for each order ``p`` of :data:`AR_ORDERS`, the least-squares
+    coefficients over the sequences whose last ``p`` recall motions are valid (all 8 corner coordinates pooled);
+    then the lowest order whose mean MPD on those sequences is within :data:`AR_PARSIMONY` of the best one's.
+
+    Args:
+        recall: ``(S, K, 4, 2)`` recall motions of the training sequences (the same source as at evaluation).
+        valid: ``(S, K)`` bool validity of ``recall``.
+        target: ``(S, 4, 2)`` the next motion after each sequence's recall motions (same source).
+
+    Returns:
+        ``(baseline, info)``; ``info`` holds ``coef``, ``order``, ``sequences``, ``train_mpd`` and per order
+        ``orders: {p: {"coef", "train_mpd"}}``.
+    """
+    if len(recall) == 0:
+        raise ValueError("fit_ar needs at least one training sequence")
+    z = torch.nan_to_num(recall.detach().to(torch.float64))
+    y = target.detach().to(torch.float64)
+    ok_t = torch.isfinite(y).flatten(1).all(1)
+    fits = {}
+    for p in AR_ORDERS:
+        if z.shape[1] < p:
+            break
+        rows = ok_t & torch.as_tensor(valid, dtype=torch.bool)[:, -p:].all(1)
+        if int(rows.sum()) < p:
+            continue
+        x = torch.stack([z[rows, -1 - j].flatten() for j in range(p)], dim=1)    # (8 S', p)
+        coef = torch.linalg.lstsq(x, y[rows].flatten()[:, None]).solution[:, 0]
+        pred = linear_extrapolation(z[rows], coef.tolist())[:, 0]
+        fits[p] = {"coef": [float(c) for c in coef], "train_mpd": float(mean_pairwise_distance(pred, y[rows]).mean()),
+                   "sequences": int(rows.sum())}
+    if not fits:
+        raise ValueError("fit_ar: no training sequence has a valid target and its last recall motion")
+    best = min(f["train_mpd"] for f in fits.values())
+    order = min(p for p, f in fits.items() if f["train_mpd"] <= best * (1 + AR_PARSIMONY))
+    chosen = fits[order]
+    return ARMotion(tuple(chosen["coef"])), {"coef": chosen["coef"], "order": order, "sequences": chosen["sequences"],
+                                             "train_mpd": chosen["train_mpd"],
+                                             "orders": {str(p): {"coef": f["coef"], "train_mpd": f["train_mpd"]}
+                                                        for p, f in fits.items()}}
+
+
 def baseline_predictions(recall: Tensor, valid: Tensor, steps: int, kalman: KalmanCV,
-                         size: tuple[int, int] = WORK_SIZE) -> dict[str, Tensor]:
+                         size: tuple[int, int] = WORK_SIZE, ar: ARMotion | None = None) -> dict[str, Tensor]:
     """The predictions ``(S, M, 4, 2)`` of every baseline of :data:`BASELINES`.
 
     Args:
@@ -128,10 +188,12 @@ def baseline_predictions(recall: Tensor, valid: Tensor, steps: int, kalman: Kalm
             every scored sequence has).
         steps: ``M``.
         kalman: the fitted filter (:func:`fit_kalman`).
+        ar: the fitted autoregression (:func:`fit_ar`; ``None``: the unfitted default, no motion).
     """
     recall = torch.nan_to_num(recall)
     out = {"zero": torch.zeros(len(recall), steps, 4, 2, dtype=recall.dtype)}
     for order in range(3):
         out[f"taylor_o{order}"] = taylor(recall[:, -(order + 1):], order, steps, size)
     out["kalman"] = kalman.predict(recall, valid, steps, size)
+    out["ar"] = (ar or ARMotion()).predict(recall, steps, size).to(recall.dtype)
     return out

@@ -33,7 +33,7 @@ from ..prediction.data import PairMotions
 from ..prediction.model import predict
 from ..prediction.module import needed_pairs
 from ..viz.tables import format_results
-from .baselines import BASELINES, KalmanCV, baseline_predictions, fit_kalman
+from .baselines import BASELINES, ARMotion, KalmanCV, baseline_predictions, fit_ar, fit_kalman
 from .bootstrap import block_length
 from .summary import SUBSETS, sigma_for, subset_masks, summarize, table_name
 
@@ -108,34 +108,49 @@ def _spec(models: list, cfg: EvaluateConfig) -> SequenceSpec:
     return SequenceSpec(int(n), int(mprev), int(dn), int(dn))
 
 
-def _fit_kalman(db: FrameStore, spec: SequenceSpec, inputs: MotionTable, inputs_name: str, seed: int):
-    """The Kalman baseline fitted on the training split's sequences of the inputs table (predicting its next
-    motion). Without training sequences (no train split, or none of its videos in the inputs table, or none long
-    enough) the filter keeps its fixed default noise ratio: it is never fitted on the evaluated split, whose
-    recall motions hold the neighbouring scored sequences' targets (``dc = dn``). ``info["default"]`` says which;
-    ``info["fitted_on"]`` says it in words (results.json and the caption)."""
+def _training_sequences(db: FrameStore, spec: SequenceSpec, inputs: MotionTable, inputs_name: str, seed: int):
+    """The training split's sequences of the inputs table that the fitted baselines learn from: ``(recall (S, N-1,
+    4, 2), valid (S, N-1), target (S, 4, 2))`` tensors of the sequences whose target and last 3 recall motions are
+    valid (at most ``_KALMAN_FIT_MAX``, a seeded subset), or ``(None, why)``. Never the evaluated split: its recall
+    motions hold the neighbouring scored sequences' targets (``dc = dn``)."""
     r = spec.recall - 1
     train = [e.id for e in db.videos("train") if e.id in set(inputs.videos())]
-    why = f"no train-split video in {inputs_name}" if not train else f"no train-split sequence of {inputs_name}"
-    if train:
-        try:
-            idx = SequenceIndex.build(db, train, spec)
-        except UsageError:
-            idx = None
-        if idx is not None:
-            duv, valid = _sequence_pairs(idx, inputs)
-            keep = np.flatnonzero(valid[:, r] & valid[:, r - 3 : r].all(1))
-            if keep.size:
-                if keep.size > _KALMAN_FIT_MAX:
-                    keep = np.sort(np.random.default_rng(seed).choice(keep, _KALMAN_FIT_MAX, replace=False))
-                kf, info = fit_kalman(torch.from_numpy(np.nan_to_num(duv[keep, :r])), torch.from_numpy(valid[keep, :r]),
-                                      torch.from_numpy(duv[keep, r]))
-                return kf, {**info, "default": False, "fitted_on": f"train split of {inputs_name}"}
-            why = f"no train-split sequence of {inputs_name} with 4 valid motions"
-    kf = KalmanCV()
+    if not train:
+        return None, f"no train-split video in {inputs_name}"
+    try:
+        idx = SequenceIndex.build(db, train, spec)
+    except UsageError:
+        return None, f"no train-split sequence of {inputs_name}"
+    duv, valid = _sequence_pairs(idx, inputs)
+    keep = np.flatnonzero(valid[:, r] & valid[:, r - 3 : r].all(1))
+    if not keep.size:
+        return None, f"no train-split sequence of {inputs_name} with 4 valid motions"
+    if keep.size > _KALMAN_FIT_MAX:
+        keep = np.sort(np.random.default_rng(seed).choice(keep, _KALMAN_FIT_MAX, replace=False))
+    return (torch.from_numpy(np.nan_to_num(duv[keep, :r])), torch.from_numpy(valid[keep, :r]),
+            torch.from_numpy(duv[keep, r])), None
+
+
+def _fit_baselines(db: FrameStore, spec: SequenceSpec, inputs: MotionTable, inputs_name: str, seed: int):
+    """The fitted baselines, ``(kalman, kalman_info, ar, ar_info)``: the Kalman filter's noise ratio and the AR
+    coefficients fitted on the training split's sequences of the inputs table (predicting its next motion).
+    Without training sequences (no train split, or none of its videos in the inputs table, or none long enough)
+    each keeps its fixed default (the filter's noise ratio q/r = 0.1; the AR predicts no motion): neither is ever
+    fitted on the evaluated split. ``info["default"]`` says which; ``info["fitted_on"]`` says it in words
+    (results.json and the caption)."""
+    data, why = _training_sequences(db, spec, inputs, inputs_name, seed)
+    if data is not None:
+        kf, kinfo = fit_kalman(*data)
+        ar, ainfo = fit_ar(*data)
+        where = f"train split of {inputs_name}"
+        return kf, {**kinfo, "default": False, "fitted_on": where}, ar, {**ainfo, "default": False, "fitted_on": where}
+    kf, ar = KalmanCV(), ARMotion()
     ratio = kf.q / kf.r
-    return kf, {"ratio": ratio, "q": kf.q, "r": kf.r, "sequences": 0, "train_mpd": None, "default": True,
-                "fitted_on": f"not fitted ({why}): the fixed default ratio q/r = {ratio:g}, never the evaluated split"}
+    return (kf, {"ratio": ratio, "q": kf.q, "r": kf.r, "sequences": 0, "train_mpd": None, "default": True,
+                 "fitted_on": f"not fitted ({why}): the fixed default ratio q/r = {ratio:g}, never the evaluated "
+                              "split"},
+            ar, {"coef": list(ar.coef), "order": len(ar.coef), "sequences": 0, "train_mpd": None, "default": True,
+                 "fitted_on": f"not fitted ({why}): no motion, never the evaluated split"})
 
 
 def _table_predictions(name: str, table: MotionTable, index: SequenceIndex) -> torch.Tensor:
@@ -244,7 +259,7 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
     uses_history = any(m.history for m, _ in models)
     k0 = needed_pairs(spec.recall, spec.preview, uses_history)[0]
     ok = tgt_valid[:, r:].all(1) & recall_valid[:, k0:].all(1)
-    kalman, kalman_info = _fit_kalman(db, spec, in_table, in_label, cfg.seed)
+    kalman, kalman_info, ar, ar_info = _fit_baselines(db, spec, in_table, in_label, cfg.seed)
     # from here on only the scored sequences
     index = SequenceIndex(spec, index.video[ok], index.start[ok], index.frames)
     if len(index) == 0:
@@ -254,7 +269,7 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
     if spec.preview > 1:
         target = compose_sequence(target, WORK_SIZE)
     recall_t = torch.from_numpy(np.nan_to_num(recall))
-    predictions = baseline_predictions(recall_t, torch.from_numpy(recall_valid), spec.preview, kalman)
+    predictions = baseline_predictions(recall_t, torch.from_numpy(recall_valid), spec.preview, kalman, ar=ar)
     names = cfg.checkpoint_names or []
     model_names: list[str] = []
 
@@ -291,7 +306,7 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
                         perfect_inputs=inputs == "target" and cfg.target == "truth", split=cfg.split, db=str(db_root),
                         spec={"recall": spec.recall, "preview": spec.preview, "dn": spec.dn, "dc": spec.dc,
                               "history": uses_history},
-                        kalman=kalman_info)
+                        kalman=kalman_info, ar=ar_info)
     return EvaluationResult(per_sequence=per, predictions=predictions, target=target, index=index, results=results)
 
 

@@ -33,7 +33,7 @@ from ..errors import EvaluationError
 
 __all__ = ["Recomputed", "RecomputeMismatch", "recompute_evaluation", "check_evaluation", "BASELINE_NAMES"]
 
-BASELINE_NAMES = ("zero", "taylor_o0", "taylor_o1", "taylor_o2", "kalman")
+BASELINE_NAMES = ("zero", "taylor_o0", "taylor_o1", "taylor_o2", "kalman", "ar")
 _COLS = ("tl_x", "tl_y", "tr_x", "tr_y", "br_x", "br_y", "bl_x", "bl_y")
 _KALMAN_FIT_MAX = 20000   # as evaluate: at most this many training sequences, a seeded random subset
 
@@ -52,6 +52,7 @@ class Recomputed:
     subsets: dict[str, np.ndarray]         # anchor, onset, still, all: (S,) bool
     mpd: dict[str, np.ndarray]             # baseline -> (S,) MPD px
     kalman: dict                           # ratio, sequences, default
+    ar: dict                               # coef, sequences, default
     checks: list[str] = field(default_factory=list)  # what was compared (filled by check_evaluation)
 
     def keys(self) -> list[tuple[str, int]]:
@@ -107,9 +108,10 @@ def _mpd(pred: torch.Tensor, target: np.ndarray) -> np.ndarray:
     return np.linalg.norm(pred.double().numpy() - np.asarray(target, np.float64), axis=-1).mean(-1).mean(-1)
 
 
-def _fit_kalman(inputs: dict[str, np.ndarray], train: dict[str, int], recall: int, preview: int, dn: int, dc: int,
-                seed: int):
-    from .baselines import KalmanCV, fit_kalman
+def _fit_baselines(inputs: dict[str, np.ndarray], train: dict[str, int], recall: int, preview: int, dn: int, dc: int,
+                   seed: int):
+    """The Kalman filter and the AR baseline refitted on the rebuilt training sequences, with what to compare."""
+    from .baselines import ARMotion, KalmanCV, fit_ar, fit_kalman
 
     r = recall - 1
     video, start = _sequences(train, recall, preview, dn, dc)
@@ -117,13 +119,17 @@ def _fit_kalman(inputs: dict[str, np.ndarray], train: dict[str, int], recall: in
     valid = np.isfinite(duv).all(axis=(2, 3))
     keep = np.flatnonzero(valid[:, r] & valid[:, r - 3 : r].all(1)) if len(duv) else np.zeros(0, int)
     if keep.size == 0:
-        kf = KalmanCV()
-        return kf, {"ratio": kf.q / kf.r, "sequences": 0, "default": True}
+        kf, ar = KalmanCV(), ARMotion()
+        return (kf, {"ratio": kf.q / kf.r, "sequences": 0, "default": True},
+                ar, {"coef": list(ar.coef), "sequences": 0, "default": True})
     if keep.size > _KALMAN_FIT_MAX:
         keep = np.sort(np.random.default_rng(seed).choice(keep, _KALMAN_FIT_MAX, replace=False))
-    kf, info = fit_kalman(torch.from_numpy(np.nan_to_num(duv[keep, :r])), torch.from_numpy(valid[keep, :r]),
-                          torch.from_numpy(duv[keep, r]))
-    return kf, {"ratio": info["ratio"], "sequences": info["sequences"], "default": False}
+    data = (torch.from_numpy(np.nan_to_num(duv[keep, :r])), torch.from_numpy(valid[keep, :r]),
+            torch.from_numpy(duv[keep, r]))
+    kf, info = fit_kalman(*data)
+    ar, ainfo = fit_ar(*data)
+    return (kf, {"ratio": info["ratio"], "sequences": info["sequences"], "default": False},
+            ar, {"coef": ainfo["coef"], "sequences": ainfo["sequences"], "default": False})
 
 
 def _motion_path(eval_dir: Path, db: Path, motion) -> Path:
@@ -206,12 +212,13 @@ def recompute_evaluation(eval_dir: str | Path, *, db: str | Path | None = None, 
     subsets = {"anchor": anchor, "onset": onset, "still": ~anchor, "all": np.ones(len(anchor), bool)}
 
     seed = int(res.get("intervals", {}).get("seed", 0))
-    kf, kinfo = _fit_kalman(in_tab, {v: frames[v] for v in train}, n_rec, n_pre, dn, dc, seed)
+    kf, kinfo, ar, ainfo = _fit_baselines(in_tab, {v: frames[v] for v in train}, n_rec, n_pre, dn, dc, seed)
     mpd = {"zero": _mpd(torch.zeros(len(target), n_pre, 4, 2), target)}
     for order in range(3):
         mpd[f"taylor_o{order}"] = _mpd(taylor(recall[:, -(order + 1):], order, n_pre, WORK_SIZE), target)
     mpd["kalman"] = _mpd(kf.predict(recall, torch.from_numpy(in_ok[:, :r]), n_pre, WORK_SIZE), target)
-    return Recomputed(video, _last(start, n_rec, dn), sigma, subsets, mpd, kinfo)
+    mpd["ar"] = _mpd(ar.predict(recall, n_pre, WORK_SIZE), target)
+    return Recomputed(video, _last(start, n_rec, dn), sigma, subsets, mpd, kinfo, ainfo)
 
 
 def _last(start: np.ndarray, recall: int, dn: int) -> np.ndarray:
@@ -288,6 +295,17 @@ def check_evaluation(eval_dir: str | Path, *, db: str | Path | None = None, moti
                    f"(default {k.get('default')}), recomputed ratio {rec.kalman['ratio']:g} on "
                    f"{rec.kalman['sequences']} (default {rec.kalman['default']})")
     checks.append(f"kalman ratio {rec.kalman['ratio']:g} on {rec.kalman['sequences']} training sequences")
+    a = res.get("ar") or {}
+    coef = [float(c) for c in a.get("coef", [])]
+    same_ar = (bool(a.get("default", False)) == rec.ar["default"]
+               and int(a.get("sequences", -1)) == rec.ar["sequences"] and len(coef) == len(rec.ar["coef"])
+               and all(_close(c, d, 1e-9, 1e-7) for c, d in zip(coef, rec.ar["coef"])))
+    if not same_ar:
+        bad.append(f"ar fit: results.json coef {a.get('coef')} on {a.get('sequences')} sequences (default "
+                   f"{a.get('default')}), recomputed {rec.ar['coef']} on {rec.ar['sequences']} "
+                   f"(default {rec.ar['default']})")
+    checks.append(f"ar coefficients {[round(c, 4) for c in rec.ar['coef']]} on {rec.ar['sequences']} "
+                  "training sequences")
 
     models = list(res.get("models", []))
     for m in models:

@@ -12,12 +12,14 @@ and the steps are composed, so the baselines predict the same cumulative motions
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import Tensor
 
 from ..geometry import compose_sequence
 
-__all__ = ["taylor", "taylor_o1", "taylor_o2"]
+__all__ = ["taylor", "taylor_o1", "taylor_o2", "linear_extrapolation", "check_coefficients"]
 
 
 def _step(d: Tensor, order: int) -> Tensor:
@@ -62,3 +64,45 @@ def taylor_o1(recall_duv: Tensor, steps: int = 1, size: tuple[int, int] = (240, 
 
 def taylor_o2(recall_duv: Tensor, steps: int = 1, size: tuple[int, int] = (240, 320)) -> Tensor:
     return taylor(recall_duv, 2, steps, size)
+
+
+def check_coefficients(coef, what: str = "coefficients") -> tuple[float, ...]:
+    """``coef`` as a tuple of 1 to 3 finite floats, or ``ValueError``."""
+    try:
+        out = tuple(float(c) for c in coef)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must be a list of 1 to 3 numbers, got {coef!r}") from None
+    if not 1 <= len(out) <= 3 or not all(math.isfinite(c) for c in out) or any(isinstance(c, bool) for c in coef):
+        raise ValueError(f"{what} must be a list of 1 to 3 finite numbers, got {coef!r}")
+    return out
+
+
+def linear_extrapolation(recall_duv: Tensor, coef, steps: int = 1, size: tuple[int, int] = (240, 320)) -> Tensor:
+    """A linear autoregression of the motion, ``d_{K+1} = a_1 d_K + a_2 d_{K-1} + ... + a_p d_{K-p+1}``, the same
+    coefficients for every corner coordinate, rolled out and composed for ``M > 1`` as :func:`taylor`.
+
+    ``coef = (a,)`` is a damped repeat-last (``a = 1``: Taylor O(0)); ``(2, -1)`` is Taylor O(1); the fitted
+    coefficients of :func:`~endomotion.evaluation.baselines.fit_ar` give the ``ar`` baseline.
+
+    Args:
+        recall_duv: ``(B, K, 4, 2)`` consecutive recall motions (``K >= p``).
+        coef: ``(p,)`` numbers, ``a_1`` (on the last motion) first, ``1 <= p <= 3``.
+        steps: M.
+
+    Returns:
+        ``(B, M, 4, 2)``: motion from the last recall frame to preview frame ``k`` (composed for ``k > 1``).
+    """
+    coef = check_coefficients(coef)
+    if recall_duv.ndim != 4 or recall_duv.shape[-2:] != (4, 2):
+        raise ValueError(f"recall_duv must be (B, K, 4, 2), got {tuple(recall_duv.shape)}")
+    p = len(coef)
+    if recall_duv.shape[1] < p:
+        raise ValueError(f"an AR({p}) extrapolation needs {p} past motions, got {recall_duv.shape[1]}")
+    hist = list(recall_duv[:, -p:].unbind(1))  # oldest first
+    out = []
+    for _ in range(steps):
+        nxt = sum(a * hist[-1 - j] for j, a in enumerate(coef))
+        out.append(nxt)
+        hist = [*hist[1:], nxt]
+    per_step = torch.stack(out, dim=1)
+    return per_step if steps == 1 else compose_sequence(per_step, size)

@@ -136,6 +136,9 @@ def results_caption(results: dict) -> str:
     kalman = results.get("kalman") or {}
     kf = (f"; Kalman baseline {kalman.get('fitted_on', 'not fitted: its default noise ratio')}"
           if isinstance(kalman, dict) and kalman.get("default") else "")
+    ar = results.get("ar") or {}
+    if isinstance(ar, dict) and ar.get("default"):
+        kf += f"; AR baseline {ar.get('fitted_on', 'not fitted: no motion')}"
     return (f"MPD in px at 240x320 against the {target} on split {results.get('split', '?')!r}, {seen}; "
             f"sigma {sigma} px ({results.get('sigma_source', '?')}){how}{kf}")
 
