@@ -99,7 +99,8 @@ class TestAR:
             d[:, t] = 0.4 * d[:, t - 1] + torch.randn(n, generator=g, dtype=torch.float64)
         x = _pan(d)
         ok = torch.ones(n, k - 1, dtype=torch.bool)
-        ar, info = fit_ar(x[:3000, :-1], ok[:3000], x[:3000, -1])
+        coef, info = fit_ar(x[:3000, :-1], ok[:3000], x[:3000, -1])
+        ar = ARMotion(coef)
         assert info["order"] == 1 and abs(ar.coef[0] - 0.4) < 0.03 and info["sequences"] == 3000
         out = baseline_predictions(x[3000:, :-1], ok[3000:], 1, KalmanCV(), ar=ar)
         err = {m: (out[m][:, 0] - x[3000:, -1]).norm(dim=-1).mean().item() for m in ("ar", "zero", "taylor_o0")}

@@ -27,7 +27,7 @@ from torch import Tensor
 
 from .. import WORK_SIZE
 from ..geometry import compose_sequence, mean_pairwise_distance
-from ..prediction.taylor import linear_extrapolation, taylor
+from ..prediction.taylor import fit_ar, linear_extrapolation, taylor
 
 __all__ = ["BASELINES", "KalmanCV", "fit_kalman", "ARMotion", "fit_ar", "baseline_predictions"]
 
@@ -128,54 +128,6 @@ class ARMotion:
     def predict(self, recall: Tensor, steps: int = 1, size: tuple[int, int] = WORK_SIZE) -> Tensor:
         """``(S, M, 4, 2)`` from the recall motions ``(S, K, 4, 2)`` (px; zero where invalid)."""
         return linear_extrapolation(recall, self.coef, steps, size)
-
-
-AR_ORDERS = (1, 2, 3)
-"""The orders :func:`fit_ar` tries."""
-AR_PARSIMONY = 0.005
-""":func:`fit_ar` keeps the lowest order whose training MPD is within this share of the best order's."""
-
-
-def fit_ar(recall: Tensor, valid: Tensor, target: Tensor) -> tuple[ARMotion, dict]:
-    """Fit :class:`ARMotion` on training sequences: for each order ``p`` of :data:`AR_ORDERS`, the least-squares
-    coefficients over the sequences whose last ``p`` recall motions are valid (all 8 corner coordinates pooled);
-    then the lowest order whose mean MPD on those sequences is within :data:`AR_PARSIMONY` of the best one's.
-
-    Args:
-        recall: ``(S, K, 4, 2)`` recall motions of the training sequences (the same source as at evaluation).
-        valid: ``(S, K)`` bool validity of ``recall``.
-        target: ``(S, 4, 2)`` the next motion after each sequence's recall motions (same source).
-
-    Returns:
-        ``(baseline, info)``; ``info`` holds ``coef``, ``order``, ``sequences``, ``train_mpd`` and per order
-        ``orders: {p: {"coef", "train_mpd"}}``.
-    """
-    if len(recall) == 0:
-        raise ValueError("fit_ar needs at least one training sequence")
-    z = torch.nan_to_num(recall.detach().to(torch.float64))
-    y = target.detach().to(torch.float64)
-    ok_t = torch.isfinite(y).flatten(1).all(1)
-    fits = {}
-    for p in AR_ORDERS:
-        if z.shape[1] < p:
-            break
-        rows = ok_t & torch.as_tensor(valid, dtype=torch.bool)[:, -p:].all(1)
-        if int(rows.sum()) < p:
-            continue
-        x = torch.stack([z[rows, -1 - j].flatten() for j in range(p)], dim=1)    # (8 S', p)
-        coef = torch.linalg.lstsq(x, y[rows].flatten()[:, None]).solution[:, 0]
-        pred = linear_extrapolation(z[rows], coef.tolist())[:, 0]
-        fits[p] = {"coef": [float(c) for c in coef], "train_mpd": float(mean_pairwise_distance(pred, y[rows]).mean()),
-                   "sequences": int(rows.sum())}
-    if not fits:
-        raise ValueError("fit_ar: no training sequence has a valid target and its last recall motion")
-    best = min(f["train_mpd"] for f in fits.values())
-    order = min(p for p, f in fits.items() if f["train_mpd"] <= best * (1 + AR_PARSIMONY))
-    chosen = fits[order]
-    return ARMotion(tuple(chosen["coef"])), {"coef": chosen["coef"], "order": order, "sequences": chosen["sequences"],
-                                             "train_mpd": chosen["train_mpd"],
-                                             "orders": {str(p): {"coef": f["coef"], "train_mpd": f["train_mpd"]}
-                                                        for p, f in fits.items()}}
 
 
 def baseline_predictions(recall: Tensor, valid: Tensor, steps: int, kalman: KalmanCV,

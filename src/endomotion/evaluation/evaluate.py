@@ -141,7 +141,8 @@ def _fit_baselines(db: FrameStore, spec: SequenceSpec, inputs: MotionTable, inpu
     data, why = _training_sequences(db, spec, inputs, inputs_name, seed)
     if data is not None:
         kf, kinfo = fit_kalman(*data)
-        ar, ainfo = fit_ar(*data)
+        coef, ainfo = fit_ar(*data)
+        ar = ARMotion(coef)
         where = f"train split of {inputs_name}"
         return kf, {**kinfo, "default": False, "fitted_on": where}, ar, {**ainfo, "default": False, "fitted_on": where}
     kf, ar = KalmanCV(), ARMotion()

@@ -127,7 +127,8 @@ def _fit_baselines(inputs: dict[str, np.ndarray], train: dict[str, int], recall:
     data = (torch.from_numpy(np.nan_to_num(duv[keep, :r])), torch.from_numpy(valid[keep, :r]),
             torch.from_numpy(duv[keep, r]))
     kf, info = fit_kalman(*data)
-    ar, ainfo = fit_ar(*data)
+    coef, ainfo = fit_ar(*data)
+    ar = ARMotion(coef)
     return (kf, {"ratio": info["ratio"], "sequences": info["sequences"], "default": False},
             ar, {"coef": ainfo["coef"], "sequences": ainfo["sequences"], "default": False})
 

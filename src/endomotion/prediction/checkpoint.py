@@ -4,6 +4,7 @@ plain containers and tensors only, ``torch.load(weights_only=True)``), carrying 
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 
@@ -60,11 +61,13 @@ def read_predictor(path: str | os.PathLike) -> tuple[dict, dict]:
     sd, meta = ck.read_checkpoint(p, "predictor")
     meta.setdefault("resolution", RESOLUTION)
     meta["history"] = bool(meta.get("history", False))
-    meta["residual"] = meta.get("residual")
-    if meta["residual"] is not None and (not isinstance(meta["residual"], int) or isinstance(meta["residual"], bool)
-                                         or meta["residual"] not in (0, 1, 2) or not meta["history"]):
-        raise CheckpointError(f"{p}: field 'meta.residual' is {meta['residual']!r}, expected null or a Taylor order "
-                              "0, 1, 2 (with history)")
+    meta["residual"] = res = meta.get("residual")
+    order = isinstance(res, int) and not isinstance(res, bool) and res in (0, 1, 2)
+    coefs = (isinstance(res, list) and 1 <= len(res) <= 3
+             and all(isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) for c in res))
+    if res is not None and (not (order or coefs) or not meta["history"]):
+        raise CheckpointError(f"{p}: field 'meta.residual' is {res!r}, expected null, a Taylor order 0, 1, 2 or 1-3 "
+                              "autoregression coefficients (with history)")
     if meta.get("backbone") not in BACKBONES:
         raise CheckpointError(f"{p}: field 'meta.backbone' is {meta.get('backbone')!r}, "
                               f"expected one of {', '.join(BACKBONES)}")

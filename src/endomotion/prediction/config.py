@@ -14,6 +14,10 @@ __all__ = ["PredictorTrainConfig", "TARGETS"]
 TARGETS = ("online", "table", "truth")
 
 
+RESIDUAL_FITS = ("ar", "auto")
+"""Values of ``residual`` resolved on the training motions when a run starts (:mod:`.residual`)."""
+
+
 @dataclass
 class PredictorTrainConfig:
     """Options of :func:`~endomotion.prediction.train.train_predictor` (paper defaults where it has them)."""
@@ -23,8 +27,11 @@ class PredictorTrainConfig:
     input_size: tuple[int, int] = (240, 320)   # (H, W) the predictor sees (targets stay in 240x320 pixels)
     # also feed the N-1 recall motions to the predictor (ours, not the paper's)
     history: bool = False
-    # with history: predict a correction to the Taylor O(residual) extrapolation of the history (ours; null: off)
-    residual: int | None = None
+    # with history (ours; null: off): predict a correction to a baseline's extrapolation of the history: a Taylor
+    # order 0, 1, 2; "ar": the autoregression fitted on the training motions (the ar baseline of evaluate); "auto":
+    # whichever of no motion, Taylor O(0)-O(2) and that fit errs least on the training motions (residual.json in
+    # the run folder says which; the checkpoint holds the resolved order or coefficients)
+    residual: int | str | list[float] | None = None
     # how the ResNet starts (docs/prediction.md#initialisation-init): scratch | imagenet (torchvision's ImageNet
     # weights, from its cache or init_weights; never downloaded) | estimator (a deep estimator's network, init_weights
     # or the shipped one; the backbone must match: images only, it starts at the last recall pair's motion)
@@ -126,7 +133,10 @@ class PredictorTrainConfig:
                               f"got {self.max_target_err_px}")
         if self.lam_sign not in (-1.0, 1.0):
             raise ConfigError(f"lam_sign must be -1 or +1, got {self.lam_sign}")
-        if self.residual is not None and (self.residual not in (0, 1, 2) or isinstance(self.residual, bool)
-                                          or not self.history):
-            raise ConfigError(f"residual must be null or a Taylor order 0, 1 or 2 and needs history: true, "
-                              f"got {self.residual!r} (history {self.history})")
+        res = self.residual
+        known = (res in RESIDUAL_FITS or (isinstance(res, int) and not isinstance(res, bool) and res in (0, 1, 2))
+                 or (isinstance(res, list) and 1 <= len(res) <= 3
+                     and all(isinstance(c, float) and math.isfinite(c) for c in res)))
+        if res is not None and (not known or not self.history):
+            raise ConfigError(f"residual must be null, a Taylor order 0, 1 or 2, \"ar\" or \"auto\" (or 1-3 fitted "
+                              f"coefficients) and needs history: true, got {res!r} (history {self.history})")

@@ -4,6 +4,7 @@ optionally conditioned on the recall frames' own motions (``history=True``, beyo
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 
 import torch
 from torch import Tensor, nn
@@ -12,7 +13,7 @@ from .. import WORK_SIZE
 from ..geometry import rescale_duv
 from ..models.resnet import BACKBONES, FEATURES, imagenet_statistics, init_regression_head, resnet_backbone
 from .initialise import INITS, initialise
-from .taylor import taylor
+from .taylor import check_coefficients, linear_extrapolation, taylor
 
 __all__ = ["MotionPredictor", "BACKBONES", "motion_predictor", "predict"]
 
@@ -59,7 +60,9 @@ class MotionPredictor(nn.Module):
     Args:
         backbone: ``resnet18`` | ``resnet34`` | ``resnet50``.
         recall: N. preview: M. history: condition on the recall motions.
-        residual: ``None``, or the Taylor order (0, 1, 2) whose extrapolation of the history the output corrects.
+        residual: ``None``; the Taylor order (0, 1, 2) whose extrapolation of the history the output corrects; or
+            the 1-3 coefficients of a linear autoregression of the history (:func:`~endomotion.prediction.taylor.
+            linear_extrapolation`: the ``ar`` baseline fitted on the training motions, ``residual: auto``).
         fc_init_std: standard deviation of the last layer's weights (bias zero): predictions start near 0.
         init: ``scratch`` | ``imagenet`` | ``estimator`` (above). init_weights: the file ``init`` reads
             (``None``: torchvision's cache, or the shipped estimator). What was read is in ``init_source``
@@ -72,16 +75,12 @@ class MotionPredictor(nn.Module):
     """
 
     def __init__(self, backbone: str = "resnet34", recall: int = 14, preview: int = 1, *, history: bool = False,
-                 residual: int | None = None, fc_init_std: float = 1e-3, init: str = "scratch",
+                 residual: int | Sequence[float] | None = None, fc_init_std: float = 1e-3, init: str = "scratch",
                  init_weights: str | os.PathLike | None = None):
         super().__init__()
         self.backbone_name, self.recall, self.preview = backbone, int(recall), int(preview)
         self.history = bool(history)
-        if residual is not None and (not self.history or int(residual) not in (0, 1, 2)
-                                     or self.recall - 1 < int(residual) + 1):
-            raise ValueError(f"residual must be None or a Taylor order 0, 1, 2 (with history and enough recall "
-                             f"motions), got {residual!r} with history={self.history}")
-        self.residual = None if residual is None else int(residual)
+        self.residual = _residual(residual, self.history, self.recall)
         if init not in INITS:
             raise ValueError(f"init must be one of {', '.join(INITS)}, got {init!r}")
         # with history the ResNet returns its pooled features and the head below is the last layer
@@ -125,10 +124,32 @@ class MotionPredictor(nn.Module):
         h = self.history_net(history.to(dtype).flatten(1) / unit)
         out = self.head(torch.cat([features, h], dim=1))
         out = (out * unit).view(b, self.preview, 4, 2)
-        if self.residual is not None:
+        if isinstance(self.residual, int):
             out = out + taylor(history.to(out.dtype), self.residual, self.preview,
                                (int(size[0]), int(size[1]))).to(out.dtype)
+        elif self.residual is not None:
+            out = out + linear_extrapolation(history.to(out.dtype), self.residual, self.preview,
+                                             (int(size[0]), int(size[1]))).to(out.dtype)
         return out
+
+
+def _residual(residual, history: bool, recall: int) -> int | list[float] | None:
+    """The checked ``residual`` of :class:`MotionPredictor`: ``None``, a Taylor order or a list of coefficients."""
+    if residual is None:
+        return None
+    if isinstance(residual, (int, float)) and not isinstance(residual, bool) and float(residual).is_integer():
+        order, need = int(residual), int(residual) + 1
+        ok = order in (0, 1, 2)
+    else:
+        try:
+            order, ok = [float(c) for c in check_coefficients(residual, "residual")], True
+        except ValueError:
+            order, ok = None, False
+        need = len(order) if ok else 0
+    if not ok or not history or recall - 1 < need:
+        raise ValueError(f"residual must be None, a Taylor order 0, 1, 2 or 1-3 autoregression coefficients (with "
+                         f"history and enough recall motions), got {residual!r} with history={history}")
+    return order
 
 
 def predict(model: MotionPredictor, recall: Tensor, history: Tensor | None = None,

@@ -17,9 +17,9 @@ import math
 import torch
 from torch import Tensor
 
-from ..geometry import compose_sequence
+from ..geometry import compose_sequence, mean_pairwise_distance
 
-__all__ = ["taylor", "taylor_o1", "taylor_o2", "linear_extrapolation", "check_coefficients"]
+__all__ = ["taylor", "taylor_o1", "taylor_o2", "linear_extrapolation", "check_coefficients", "fit_ar"]
 
 
 def _step(d: Tensor, order: int) -> Tensor:
@@ -106,3 +106,52 @@ def linear_extrapolation(recall_duv: Tensor, coef, steps: int = 1, size: tuple[i
         hist = [*hist[1:], nxt]
     per_step = torch.stack(out, dim=1)
     return per_step if steps == 1 else compose_sequence(per_step, size)
+
+
+AR_ORDERS = (1, 2, 3)
+"""The orders :func:`fit_ar` tries."""
+AR_PARSIMONY = 0.005
+""":func:`fit_ar` keeps the lowest order whose training MPD is within this share of the best order's."""
+
+
+def fit_ar(recall: Tensor, valid: Tensor, target: Tensor) -> tuple[tuple[float, ...], dict]:
+    """Fit the coefficients of :func:`linear_extrapolation` on training sequences: for each order ``p`` of
+    :data:`AR_ORDERS`, the least-squares coefficients over the sequences whose last ``p`` recall motions are valid
+    (all 8 corner coordinates pooled); then the lowest order whose mean MPD on those sequences is within
+    :data:`AR_PARSIMONY` of the best one's.
+
+    Args:
+        recall: ``(S, K, 4, 2)`` recall motions of the training sequences (the same source as at evaluation).
+        valid: ``(S, K)`` bool validity of ``recall``.
+        target: ``(S, 4, 2)`` the next motion after each sequence's recall motions (same source).
+
+    Returns:
+        ``(coef, info)``; ``info`` holds ``coef``, ``order``, ``sequences``, ``train_mpd`` and per order
+        ``orders: {p: {"coef", "train_mpd"}}``.
+    """
+    if len(recall) == 0:
+        raise ValueError("fit_ar needs at least one training sequence")
+    z = torch.nan_to_num(recall.detach().to(torch.float64))
+    y = target.detach().to(torch.float64)
+    ok_t = torch.isfinite(y).flatten(1).all(1)
+    fits = {}
+    for p in AR_ORDERS:
+        if z.shape[1] < p:
+            break
+        rows = ok_t & torch.as_tensor(valid, dtype=torch.bool)[:, -p:].all(1)
+        if int(rows.sum()) < p:
+            continue
+        x = torch.stack([z[rows, -1 - j].flatten() for j in range(p)], dim=1)    # (8 S', p)
+        coef = torch.linalg.lstsq(x, y[rows].flatten()[:, None]).solution[:, 0]
+        pred = linear_extrapolation(z[rows], coef.tolist())[:, 0]
+        fits[p] = {"coef": [float(c) for c in coef], "train_mpd": float(mean_pairwise_distance(pred, y[rows]).mean()),
+                   "sequences": int(rows.sum())}
+    if not fits:
+        raise ValueError("fit_ar: no training sequence has a valid target and its last recall motion")
+    best = min(f["train_mpd"] for f in fits.values())
+    order = min(p for p, f in fits.items() if f["train_mpd"] <= best * (1 + AR_PARSIMONY))
+    chosen = fits[order]
+    return tuple(chosen["coef"]), {"coef": chosen["coef"], "order": order, "sequences": chosen["sequences"],
+                                             "train_mpd": chosen["train_mpd"],
+                                             "orders": {str(p): {"coef": f["coef"], "train_mpd": f["train_mpd"]}
+                                                        for p, f in fits.items()}}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import lightning as L
@@ -16,7 +17,7 @@ from ..io.atomic import atomic_write_text
 from ..models.checkpoint import load_state_dict_checked, read_checkpoint
 from ..utils.resume import _rank_zero, claim_run_folder
 from .checkpoint import save_predictor
-from .config import PredictorTrainConfig
+from .config import RESIDUAL_FITS, PredictorTrainConfig
 from .data import SequenceDataModule
 from .module import PredictionModule
 
@@ -28,7 +29,7 @@ where to stop, not how an epoch trains (the learning-rate milestones count absol
 per epoch): a run resumed with more epochs is the longer run. Every other option must match (the learning rate,
 the data and augmentation options, ``seed``, and the devices and precision, which change the batches and the
 numerics)."""
-RUN_OUTPUTS = ("checkpoints", "logs", "tb", "predictor.pt", "config.yaml", "history_fit.json")
+RUN_OUTPUTS = ("checkpoints", "logs", "tb", "predictor.pt", "config.yaml", "history_fit.json", "residual.json")
 """What a run writes into its folder: all that ``restart`` removes."""
 
 
@@ -105,10 +106,13 @@ def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: Pr
         warning = shipped_estimator_warning(db, dm.table.metadata, est if cfg.targets == "online" else None)
         if warning:
             print(f"warning: {warning}", file=sys.stderr, flush=True)
-    module = PredictionModule(cfg, est, sigma=dm.sigma)
     out = Path(cfg.out_dir)
-    ckdir = out / "checkpoints"
     out.mkdir(parents=True, exist_ok=True)
+    sequences = _training_motions(dm, cfg) if cfg.residual in RESIDUAL_FITS or cfg.history_fit_steps > 0 else None
+    # the model gets the resolved residual (order or coefficients: the checkpoints hold it); config.yaml the setting
+    model_cfg = replace(cfg, residual=_resolve_residual(sequences, cfg, out)) if cfg.residual in RESIDUAL_FITS else cfg
+    module = PredictionModule(model_cfg, est, sigma=dm.sigma)
+    ckdir = out / "checkpoints"
     import yaml
     atomic_write_text(out / "config.yaml", yaml.safe_dump(to_dict(cfg), sort_keys=False))
     monitor = cfg.monitor
@@ -138,7 +142,7 @@ def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: Pr
     resume = ckdir / "last.ckpt"
     resuming = bool(resume_run and resume.is_file())
     if cfg.history_fit_steps > 0 and not resuming:  # a resumed run has the fit in its checkpoint
-        _fit_history(module, dm, cfg, out)
+        _fit_history(module, sequences, cfg, out)
     trainer.fit(module, datamodule=dm, ckpt_path=str(resume) if resuming else None)
     if trainer.current_epoch % cfg.checkpoint_every:  # the last epochs fell between saves: last.ckpt is the end
         trainer.save_checkpoint(resume)
@@ -157,18 +161,42 @@ def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: Pr
     return out
 
 
-def _fit_history(module: PredictionModule, dm: SequenceDataModule, cfg: PredictorTrainConfig, out: Path) -> None:
-    """The history warm start (:mod:`~endomotion.prediction.history_fit`) on the motions the run trains on (the
-    offline table for online targets), recorded in ``history_fit.json``."""
-    import json
-
+def _training_motions(dm: SequenceDataModule, cfg: PredictorTrainConfig):
+    """Every training sequence's motions and anchor flags (:func:`~endomotion.prediction.history_fit.
+    history_sequences`) on the motions the run trains on (the offline table for online targets)."""
     from ..io.store import FrameStore
-    from ..utils.progress import Progress, RichProgress
     from .data import PairMotions
-    from .history_fit import fit_history, history_sequences
+    from .history_fit import history_sequences
 
     motions = dm.motions if dm.motions is not None else PairMotions(dm.table, cfg.dn)
-    duv, anchors = history_sequences(FrameStore(dm.db_root), dm.train_videos, dm.table, motions, dm.sigma, cfg)
+    return history_sequences(FrameStore(dm.db_root), dm.train_videos, dm.table, motions, dm.sigma, cfg)
+
+
+def _resolve_residual(sequences, cfg: PredictorTrainConfig, out: Path):
+    """``residual: auto | ar`` resolved on the training motions (:mod:`~endomotion.prediction.residual`), recorded
+    in ``residual.json``; the same data give the same choice, so a resumed run resolves it alike."""
+    import json
+
+    from .residual import choose_residual
+
+    residual, info = choose_residual(sequences[0], cfg.recall, cfg.residual)
+    if _rank_zero():
+        mpd = ", ".join(f"{k} {v:.2f}" for k, v in info["mpd"].items())
+        print(f"residual start: {info['choice']} {'' if residual is None else residual} (training MPD px: {mpd})",
+              file=sys.stderr, flush=True)
+        atomic_write_text(out / "residual.json", json.dumps(info, indent=1) + "\n")
+    return residual
+
+
+def _fit_history(module: PredictionModule, sequences, cfg: PredictorTrainConfig, out: Path) -> None:
+    """The history warm start (:mod:`~endomotion.prediction.history_fit`) on the training sequences' motions,
+    recorded in ``history_fit.json``."""
+    import json
+
+    from ..utils.progress import Progress, RichProgress
+    from .history_fit import fit_history
+
+    duv, anchors = sequences
     with (RichProgress() if cfg.progress_bar and _rank_zero() else Progress()) as progress:
         info = fit_history(module.model, duv, anchors, cfg, progress=progress)
     if _rank_zero():
