@@ -40,7 +40,7 @@ def test_stage_fingerprints_follow_the_settings():
         assert all(fps[s] != base[s] for s in STAGES), other
     # other estimator weights: estimate and the stages after it change, synthesis and prepare do not
     fps = stage_fingerprints(**{**BASE, "estimator": {**EST, "weights_sha256": "1" * 64}})
-    assert [s for s in STAGES if fps[s] != base[s]] == ["estimate", "train", "evaluate"]
+    assert [s for s in STAGES if fps[s] != base[s]] == ["estimate", "real", "train", "evaluate"]
 
 
 def test_stage_fingerprints_of_user_videos_follow_the_files(tmp_path):
@@ -56,11 +56,28 @@ def test_stage_fingerprints_of_user_videos_follow_the_files(tmp_path):
 # -- one quick demo, reused -----------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def quick_demo(tmp_path_factory):
-    """A quick demo's folder and its first summary (before any test reran it)."""
+def real_clip(tmp_path_factory):
+    """The first 30 frames of the real clip (enough for the quick demo's 4-frame sequences), or None."""
+    from endomotion.io.video import read_frames, write_video
+
+    from .conftest import SHARED_DATA
+
+    src = SHARED_DATA / "endo.mp4"
+    if not src.is_file():
+        return None
+    out = tmp_path_factory.mktemp("real") / "endo_cut.mp4"
+    write_video(out, list(read_frames(src, range(30))), fps=25.0)
+    return out
+
+
+@pytest.fixture(scope="module")
+def quick_demo(tmp_path_factory, real_clip):
+    """A quick demo's folder and its first summary (before any test reran it); with the real-footage check on a
+    cut of the real clip when ../shared/data has it."""
     out = tmp_path_factory.mktemp("demo") / "demo-run"
-    assert main(["demo", "--quick", "--out", str(out)]) == 0
-    return out, json.loads((out / "summary.json").read_text())
+    real = ["--real", str(real_clip)] if real_clip is not None else []
+    assert main(["demo", "--quick", "--out", str(out), *real]) == 0
+    return out, json.loads((out / "summary.json").read_text()), real
 
 
 @pytest.mark.slow
@@ -71,7 +88,7 @@ def test_the_named_evaluation_agrees_with_an_independent_recomputation(quick_dem
 
     from .evaluation.recompute import recompute
 
-    out, summary = quick_demo
+    out, summary, _ = quick_demo
     ev = Path(summary["evaluation"])
     res = json.loads((ev / "results.json").read_text(), parse_constant=lambda c: pytest.fail(f"{c} in results.json"))
     assert {"anchor", "all", "onset", "still"} <= set(res["subsets"])
@@ -97,7 +114,7 @@ def test_the_named_evaluation_agrees_with_an_independent_recomputation(quick_dem
 
 @pytest.mark.slow  # training end to end: left out of `make test-fast`
 def test_quick_demo(quick_demo):
-    out, summary = quick_demo
+    out, summary, _ = quick_demo
     assert summary["videos"] == 4 and set(summary["timings_s"]) >= {"synth", "prepare", "estimate", "train", "evaluate"}
     res = json.loads((out / "evaluation" / "results.json").read_text())
     assert {"taylor_o1", "taylor_o2", "predictor"} <= set(res["subsets"]["all"]["methods"])
@@ -118,12 +135,35 @@ def test_quick_demo(quick_demo):
 
 
 @pytest.mark.slow
+def test_quick_demo_ends_with_the_real_footage_check(quick_demo):
+    """The demo's predictor on real footage, scored as the paper scores it (the estimator's motions as target and
+    inputs, sigma over the clip's motions), against every baseline: in summary.json, results.json and the report."""
+    import numpy as np
+
+    from endomotion.evaluation.stats import sigma_of
+    from endomotion.io.motion_table import read_motion_table
+
+    out, summary, real = quick_demo
+    if not real:
+        pytest.skip("no real clip in ../shared/data: the demo skipped its real-footage check")
+    r = summary["real_footage"]
+    assert r["target"] == "estimator" and r["inputs"] == "estimator" and r["clip"] == "endo_cut.mp4"
+    assert r["title"].startswith("Real footage (endo_cut.mp4)") and r["sigma_source"] == "given (--sigma)"
+    t = read_motion_table(next((out / "real" / "db").glob("motion_*_step5.parquet")))
+    assert r["sigma"] == pytest.approx(float(sigma_of(t.duv[(t.step == 5) & t.valid])), rel=1e-6)
+    assert {"zero", "taylor_o0", "taylor_o1", "taylor_o2", "kalman", "ar", "predictor"} <= set(r["subsets"]["all"]["methods"])
+    assert r["subsets"]["all"]["n"] > 0 and np.isfinite(r["subsets"]["all"]["methods"]["predictor"]["mean"])
+    assert json.loads((out / "evaluation" / "real_footage" / "results.json").read_text())["title"] == r["title"]
+    assert r["title"] in Path(summary["report"]).read_text().replace("&#x27;", "'")
+
+
+@pytest.mark.slow
 def test_rerun_with_the_same_settings_skips_every_stage(quick_demo):
-    out, first = quick_demo
+    out, first, real = quick_demo
     files = [out / "run" / "predictor.pt", Path(first["motion"]), out / "db" / "manifest.json",
              out / "evaluation" / "results.json", out / "videos" / "splits.json"]
     before = [p.stat().st_mtime_ns for p in files]
-    assert main(["demo", "--quick", "--out", str(out)]) == 0
+    assert main(["demo", "--quick", "--out", str(out), *real]) == 0
     assert [p.stat().st_mtime_ns for p in files] == before
     summary = json.loads((out / "summary.json").read_text())
     assert summary["resumed"] == list(STAGES) and summary["timings_s"] == {}
@@ -134,19 +174,19 @@ def test_rerun_with_the_same_settings_skips_every_stage(quick_demo):
 
 @pytest.mark.slow
 def test_other_settings_are_refused_in_one_line(quick_demo, capsys):
-    out, _ = quick_demo
+    out, _, real = quick_demo
     state = (out / STATE_FILE).read_bytes()
     capsys.readouterr()
-    assert main(["demo", "--quick", "--seed", "3", "--out", str(out)]) == 2
+    assert main(["demo", "--quick", "--seed", "3", "--out", str(out), *real]) == 2
     assert "other settings (seed 0, not 3); use --overwrite" in _one_error_line(capsys)
-    assert main(["demo", "--out", str(out)]) == 2
+    assert main(["demo", "--out", str(out), *real]) == 2
     assert "(with --quick, not without)" in _one_error_line(capsys)  # the folder's setting first
     assert (out / STATE_FILE).read_bytes() == state  # nothing touched
 
 
 @pytest.mark.slow
 def test_an_interrupted_stage_reruns_with_the_stages_after_it(quick_demo):
-    out, first = quick_demo
+    out, first, real = quick_demo
     state = _state(out)
     state["stages"]["train"]["finished"] = False  # as a run killed while training leaves it
     (out / STATE_FILE).write_text(json.dumps(state))
@@ -154,10 +194,11 @@ def test_an_interrupted_stage_reruns_with_the_stages_after_it(quick_demo):
     kept = [Path(first["motion"]), out / "db" / "manifest.json"]
     before = [p.stat().st_mtime_ns for p in kept]
     checkpoint = (out / "run" / "predictor.pt").stat().st_mtime_ns
-    assert main(["demo", "--quick", "--out", str(out)]) == 0
+    assert main(["demo", "--quick", "--out", str(out), *real]) == 0
     assert [p.stat().st_mtime_ns for p in kept] == before and (out / "run" / "predictor.pt").stat().st_mtime_ns != checkpoint
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["resumed"] == ["synth", "prepare", "estimate"] and set(summary["timings_s"]) == {"train", "evaluate"}
+    assert summary["resumed"] == ["synth", "prepare", "estimate", "real"]
+    assert set(summary["timings_s"]) == {"train", "evaluate"}
     stages = _state(out)["stages"]
     assert all(stages[s]["finished"] for s in STAGES) and not stages["train"]["resumed"]
     assert not (out / "evaluation" / "stale.txt").exists() and (out / "evaluation" / "report.html").is_file()

@@ -53,10 +53,15 @@ __all__ = ["DemoConfig", "run_demo", "fingerprint", "stage_fingerprints", "STATE
 
 STATE_FILE = "demo_state.json"
 STATE_FORMAT = 1
-STAGES = ("synth", "prepare", "estimate", "train", "evaluate")
+STAGES = ("synth", "prepare", "estimate", "real", "train", "evaluate")
 # everything the demo writes into OUT (all that --overwrite removes)
-OUTPUTS = ("videos", "db", "run", "evaluation", "motion_stats.png", "motion_stats_err_px.png", "summary.json",
-           STATE_FILE)
+OUTPUTS = ("videos", "db", "real", "run", "evaluation", "motion_stats.png", "motion_stats_err_px.png",
+           "summary.json", STATE_FILE)
+REAL_CLIP = Path("../shared/data/endo.mp4")
+"""The real clip of the real-footage check, relative to the working directory (``make demo`` runs in the repository
+root, beside which ``../shared/data`` holds it); absent: the check is skipped with a note."""
+REAL_TITLE = ("Real footage ({clip}): the same predictor, pseudo ground truth = the estimator's motions, sigma over "
+              "the clip's own motions (never trained or tuned on)")
 STEP = 5  # frame step of the motion table
 
 
@@ -139,7 +144,7 @@ class _Plan:
 
 
 def _plan(cfg: DemoConfig, *, seed: int, quick: bool, videos: list[Path] | None, version: str,
-          estimator: dict | None = None) -> _Plan:
+          estimator: dict | None = None, real: Path | None = None) -> _Plan:
     from .data.prepare import PrepareConfig
     from .data.synth import SynthConfig
 
@@ -160,16 +165,19 @@ def _plan(cfg: DemoConfig, *, seed: int, quick: bool, videos: list[Path] | None,
     options["prepare"] = {"prepare": asdict(PrepareConfig(split_file=None if videos else "videos/splits.json")),
                           "videos": identities}
     options["estimate"] = {"estimator": estimator, "estimate": {"step": STEP, "devices": 1}}  # EstimateConfig
+    options["real"] = {"clip": _video_identities([real])[0] if real else None}
     options["train"] = {"preset": "demo", "options": _train_options(quick)}
     options["evaluate"] = _evaluate_options(not videos)
     fps: dict[str, str] = {}
     for name, opts in options.items():  # each stage depends on all before it
         fps[name] = fingerprint({"stage": name, "settings": common, "options": opts, "depends": dict(fps)})
-    settings = _plain({**common, "videos": identities, "estimator": estimator})
+    settings = _plain({**common, "videos": identities, "estimator": estimator,
+                       "real": options["real"]["clip"]})
     return _Plan(settings, options, fps)
 
 
 def stage_fingerprints(*, seed: int = 0, quick: bool = False, config: DemoConfig | None = None,
+                       real: Path | None = None,
                        videos: list[Path] | None = None, version: str | None = None,
                        estimator: dict | None = None) -> dict[str, str]:
     """The fingerprint of each stage of :func:`run_demo` with these settings, in run order.
@@ -181,7 +189,7 @@ def stage_fingerprints(*, seed: int = 0, quick: bool = False, config: DemoConfig
 
     cfg = config or (DemoConfig.quick() if quick else DemoConfig())
     return _plan(cfg, seed=seed, quick=quick, videos=[Path(v) for v in videos] if videos else None,
-                 version=version or __version__, estimator=estimator).fingerprints
+                 version=version or __version__, estimator=estimator, real=real).fingerprints
 
 
 # -- the folder -----------------------------------------------------------------------------------------
@@ -223,6 +231,8 @@ def _differences(old: dict, new: dict) -> list[str]:
         diffs.append(f"endomotion {old.get('version')}, not {new['version']}")
     if old.get("estimator") != new["estimator"]:
         diffs.append("another estimator or estimator weights")
+    if old.get("real") != new.get("real"):
+        diffs.append("another or no real clip (--real)")
     return diffs
 
 
@@ -327,18 +337,32 @@ class _Prepared:
 
 
 def run_demo(out: str | Path, *, videos: list[Path] | None = None, seed: int = 0, quick: bool = False,
-             config: DemoConfig | None = None, overwrite: bool = False) -> int:
+             config: DemoConfig | None = None, overwrite: bool = False, real: str | Path | None = "default") -> int:
     """Run (or resume) the demo into ``out``; returns the exit code (0).
 
+    ``real``: the real clip of the real-footage check (``"default"``: :data:`REAL_CLIP` when it exists, not with
+    ``quick``; ``None``: no check). The trained predictor is scored on it as the paper scores real footage (the
+    estimator's motions as target and inputs, sigma over the clip's own motions) against every baseline, into
+    ``OUT/evaluation/real_footage`` and the report.
+
     Raises:
-        UsageError: ``out`` holds a demo of other settings or other files (without ``overwrite``); bad inputs.
+        UsageError: ``out`` holds a demo of other settings or other files (without ``overwrite``); bad inputs
+            (a ``real`` clip that does not exist).
     """
     from . import __version__
 
     cfg = config or (DemoConfig.quick() if quick else DemoConfig())
     out = Path(out)
     videos = [Path(v) for v in videos] if videos else None
-    plan = _plan(cfg, seed=seed, quick=quick, videos=videos, version=__version__)
+    if real == "default":
+        real = REAL_CLIP if REAL_CLIP.is_file() and not quick else None
+        if real is None and not quick:
+            _say(f"note: no real clip at {REAL_CLIP} (the repository's ../shared/data): the real-footage check is "
+                 "skipped (--real CLIP names one)")
+    elif real is not None and not Path(real).is_file():
+        raise UsageError(f"--real {real}: no such video file")
+    real = Path(real).resolve() if real is not None else None
+    plan = _plan(cfg, seed=seed, quick=quick, videos=videos, version=__version__, real=real)
     recorded = _check_folder(out, plan, overwrite)
     out.mkdir(parents=True, exist_ok=True)
     state = _State(out, plan, recorded)
@@ -352,8 +376,9 @@ def run_demo(out: str | Path, *, videos: list[Path] | None = None, seed: int = 0
             _synth(out, cfg, seed, state, progress)
         rep = _prepare(out, inputs, split_file, state, progress)
     motion, est_name = _estimate(out, plan, state)
+    real_data = _real(out, real, plan, state)
     stats_summary = _stats(out, motion)
-    run = report = results = ev_dir = None
+    run = report = results = real_results = ev_dir = None
     missing = [s for s in ("train", "val", "test") if s not in set(rep.splits.values())]
     if missing:  # a handful of user videos cannot be split by video
         _say(f"note: no {' and no '.join(missing)} videos (give at least 5 videos to split by video); "
@@ -362,7 +387,7 @@ def run_demo(out: str | Path, *, videos: list[Path] | None = None, seed: int = 0
         state.drop("evaluate")
     else:
         run = _train(out, motion, plan, state)
-        results, ev_dir, report = _evaluate(out, run, motion, plan, state)
+        results, real_results, ev_dir, report = _evaluate(out, run, motion, plan, state, real_data)
 
     def path(p: Path | None) -> str | None:
         return str(Path(p).resolve()) if p is not None else None
@@ -370,7 +395,8 @@ def run_demo(out: str | Path, *, videos: list[Path] | None = None, seed: int = 0
     summary = {"db": path(rep.db), "motion": path(motion), "checkpoint": path(run / "predictor.pt" if run else None),
                "evaluation": path(ev_dir), "report": path(report), "run": path(run),
                "videos": len(rep.splits), "frames": rep.frames, "splits": rep.splits, "failed": rep.failed,
-               "estimator": est_name, **stats_summary, "results": results, "seed": seed,
+               "estimator": est_name, **stats_summary, "results": results, "real_footage": real_results,
+               "seed": seed,
                "fingerprints": {k: v["fingerprint"] for k, v in state.state["stages"].items()},
                "resumed": state.resumed,
                "timings_s": {k: round(v, 2) for k, v in state.timings.items()},
@@ -463,6 +489,50 @@ def _estimate(out: Path, plan: _Plan, state: _State) -> tuple[Path, str]:
     return path, est.name
 
 
+@dataclass
+class _Real:
+    clip: Path
+    db: Path
+    motion: Path
+    sigma: float
+
+
+def _real(out: Path, clip: Path | None, plan: _Plan, state: _State) -> _Real | None:
+    """The real clip prepared (its own DB, the clip in the test split) and its motion estimated with the demo's
+    estimator, for the real-footage check of the evaluate stage; sigma over the clip's own motions (the population
+    std of their mean corner norm, as the paper's real-footage protocol)."""
+    from .data.prepare import PrepareConfig, prepare
+    from .estimation.offline import EstimateConfig, estimate_db
+    from .estimation.registry import make_estimator
+    from .evaluation.stats import sigma_of
+    from .io.motion_table import motion_table_path, read_motion_table
+
+    skip, _ = state.begin("real")
+    if clip is None:
+        if not skip:
+            state.finish("real")
+        return None
+    db = out / "real" / "db"
+    name = plan.options["estimate"]["estimator"]["name"]
+    path = motion_table_path(db, name, STEP)
+    if skip:
+        _reused("[3/7] real footage:", f"{clip.name} prepared and estimated")
+    else:
+        _say(f"[3/7] real footage: preparing and estimating {clip} -> {db}")
+        _remove(out / "real")
+        split = out / "real" / "splits.json"
+        split.parent.mkdir(parents=True, exist_ok=True)
+        from .data.datasets import discover_videos
+
+        atomic_write_json(split, {"test": [vid for vid, _ in discover_videos([clip])]})
+        prepare([clip], db, PrepareConfig(split_file=str(split)))
+        estimate_db(db, make_estimator(name), path, EstimateConfig(**plan.options["estimate"]["estimate"]))
+        state.finish("real")
+    t = read_motion_table(path)
+    ok = (t.step == STEP) & t.valid
+    return _Real(clip, db, path, float(sigma_of(t.duv[ok])))
+
+
 def _train(out: Path, motion: Path, plan: _Plan, state: _State) -> Path:
     from .prediction.train import train_predictor
 
@@ -481,8 +551,9 @@ def _train(out: Path, motion: Path, plan: _Plan, state: _State) -> Path:
     return run
 
 
-def _evaluate(out: Path, run: Path, motion: Path, plan: _Plan, state: _State) -> tuple[dict, Path, Path]:
-    from .evaluation.evaluate import EvaluateConfig
+def _evaluate(out: Path, run: Path, motion: Path, plan: _Plan, state: _State,
+              real: _Real | None) -> tuple[dict, dict | None, Path, Path]:
+    from .evaluation.evaluate import EvaluateConfig, evaluate
     from .evaluation.results_table import format_results
     from .evaluation.run import format_run, run_evaluation
 
@@ -494,8 +565,21 @@ def _evaluate(out: Path, run: Path, motion: Path, plan: _Plan, state: _State) ->
         _reused("[6/7]", f"the evaluation and [7/7] report in {ev_dir}")
         results = json.loads((ev_dir / "results.json").read_text())
         print(format_results(results))
-        return results, ev_dir, ev_dir / "report.html"
+        real_path = ev_dir / "real_footage" / "results.json"
+        real_results = json.loads(real_path.read_text()) if real is not None and real_path.is_file() else None
+        if real_results is not None:
+            print(format_results(real_results))
+        return results, real_results, ev_dir, ev_dir / "report.html"
     _say(f"[6/7] evaluating on the test videos against the {target} -> {ev_dir}")
+    further = {}
+    if real is not None:
+        _say(f"[6/7] real footage: {real.clip.name} against the estimator's motions (sigma {real.sigma:.2f} px over "
+             f"the clip's motions) -> {ev_dir / 'real_footage'}")
+        ev = evaluate(real.db, [run / "predictor.pt"], motion=real.motion,
+                      config=EvaluateConfig(split="test", target="estimator", inputs="estimator", sigma=real.sigma,
+                                            checkpoint_names=list(opts["checkpoint_names"])))
+        ev.results.update(title=REAL_TITLE.format(clip=real.clip.name), clip=real.clip.name)
+        further["real_footage"] = ev
     _say(f"[7/7] report -> {ev_dir / 'report.html'}")  # written by the same call, after the figures
     _remove(ev_dir)  # the demo owns it: the report shows this run's files only
     done = run_evaluation(out / "db", [run / "predictor.pt"], motion=motion, out=ev_dir,
@@ -504,10 +588,10 @@ def _evaluate(out: Path, run: Path, motion: Path, plan: _Plan, state: _State) ->
                           also_vs_estimator=opts["also_vs_estimator"],
                           training_logs=sorted((run / "logs").glob("version_*/metrics.csv")),
                           extra_figures=[out / "motion_stats.png", out / "motion_stats_err_px.png"],
-                          report_title="endomotion demo")
+                          report_title="endomotion demo", further=further)
     print(format_run(done))
     state.finish("evaluate")
-    return done.evaluation.results, ev_dir, done.report
+    return done.evaluation.results, further["real_footage"].results if further else None, ev_dir, done.report
 
 
 def _stats(out: Path, motion: Path) -> dict:

@@ -15,6 +15,10 @@ def add_demo(sub) -> None:
     s.add_argument("--video", nargs="+", type=Path, help="use these videos instead of synthetic ones")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--quick", action="store_true", help="tiny data, for smoke tests")
+    real = s.add_mutually_exclusive_group()
+    real.add_argument("--real", type=Path,
+                      help="real clip of the real-footage check (default: ../shared/data/endo.mp4 when it exists)")
+    real.add_argument("--no-real", action="store_true", help="no real-footage check")
     s.add_argument("--overwrite", action="store_true",
                    help="start over in a folder of other settings (removes only the demo's own outputs)")
     s.set_defaults(func=cmd_demo)
@@ -24,4 +28,6 @@ def cmd_demo(args) -> int:
     _quiet_lightning()
     from ..demo import run_demo
 
-    return run_demo(args.out, videos=args.video, seed=args.seed, quick=args.quick, overwrite=args.overwrite)
+    real = None if args.no_real else (args.real if args.real is not None else "default")
+    return run_demo(args.out, videos=args.video, seed=args.seed, quick=args.quick, overwrite=args.overwrite,
+                    real=real)

@@ -45,7 +45,7 @@ def run_evaluation(db_root: str | Path, checkpoints: list[str | Path], *, motion
                    tables: dict[str, str | Path | MotionTable] | None = None,
                    training_logs: list[Path] | None = None, extra_figures: list[Path] | None = None,
                    report: bool = True, report_title: str = "endomotion report",
-                   overwrite: bool = False) -> EvaluationRun:
+                   further: dict[str, EvaluationResult] | None = None, overwrite: bool = False) -> EvaluationRun:
     """Evaluate ``checkpoints`` against the baselines and write everything into ``out`` (layout: module doc).
 
     ``out`` must be empty or absent, unless ``overwrite``: then the files an earlier evaluation listed in its
@@ -61,6 +61,8 @@ def run_evaluation(db_root: str | Path, checkpoints: list[str | Path], *, motion
         training_logs: Lightning ``metrics.csv`` files -> ``figures/training_curves.png``.
         extra_figures: PNGs copied into ``figures/`` (shown in the report).
         report: write ``report.html``/``report.md`` titled ``report_title``.
+        further: evaluations made elsewhere (another DB: the demo's real-footage check) written into
+            ``out/NAME`` and shown in the report under their ``results["title"]`` (or ``NAME``).
         overwrite: replace an earlier evaluation in ``out``.
 
     Raises:
@@ -82,6 +84,9 @@ def run_evaluation(db_root: str | Path, checkpoints: list[str | Path], *, motion
                          config=dataclasses.replace(cfg, target="estimator"), reuse=ev)
         manifest.add(*write_outputs(out / "vs_estimator", paper).values())
         run.further["vs_estimator"] = paper
+    for key, other in (further or {}).items():
+        manifest.add(*write_outputs(out / key, other).values())
+        run.further[key] = other
     if (db_root / "labels.parquet").is_file():
         run.autolaparo = _autolaparo(db_root, checkpoints, table, cfg, out, sigma=cfg.sigma)
         manifest.add(out / "autolaparo.json", out / "autolaparo_displacement.png")
@@ -131,7 +136,8 @@ def format_run(run: EvaluationRun) -> str:
     """The tables of a run for the terminal: further evaluations first, then the main one, then AutoLaparo."""
     from .autolaparo import format_autolaparo
 
-    parts = [format_results(e.results) + "\n" for e in run.further.values()]
+    parts = [(f"{e.results['title']}\n\n" if e.results.get("title") else "") + format_results(e.results) + "\n"
+             for e in run.further.values()]
     parts.append(format_results(run.evaluation.results))
     if run.autolaparo is not None:
         parts.append("\n" + format_autolaparo(run.autolaparo))

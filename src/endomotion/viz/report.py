@@ -148,7 +148,7 @@ def write_report(run_dir: Path, *, title: str = "endomotion report") -> tuple[Pa
                     f'<p class="meta">{e(run_dir.name)} · {e(created)}</p>',
                     "<h2>Results</h2>", *_html_results(results, "results-table")]
     for name, res in more:  # further evaluations of the same run (e.g. against the estimator)
-        h += [f"<h3>{e(name)}</h3>", *_html_results(res, f"results-table-{name}")]
+        h += [f"<h3>{e(res.get('title') or name)}</h3>", *_html_results(res, f"results-table-{name}")]
     h.append("<h2>Figures</h2>")
     if not figures:
         h.append("<p>No figures (PNG files) in the run directory.</p>")
@@ -166,7 +166,7 @@ def write_report(run_dir: Path, *, title: str = "endomotion report") -> tuple[Pa
 
     md: list[str] = [f"# {title}", "", f"{run_dir.name} · {created}", "", "## Results", "", *_md_results(results)]
     for name, res in more:
-        md += ["", f"### {name}", "", *_md_results(res)]
+        md += ["", f"### {res.get('title') or name}", "", *_md_results(res)]
     md += ["", "## Figures", ""]
     md += [f"![{p.relative_to(run_dir).as_posix()}]({p.relative_to(run_dir).as_posix()})" for p in figures] or \
           ["No figures (PNG files) in the run directory."]
