@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UsageError
+from ..io.atomic import finite_json
 from .assistant import Assistant, LiveConfig
 
 __all__ = ["LiveSummary", "run_live", "loop_settings", "torch_threads", "SWITCH_INTERVAL_S"]
@@ -197,7 +198,7 @@ def run_live(source: str, checkpoint: str | os.PathLike, *, estimator: str = "gu
         last_time = None
         for n, p in enumerate(assistant.run(src, on_frame=on_frame, max_frames=max_frames)):
             rec = p.to_json()
-            line = json.dumps(rec, allow_nan=False)
+            line = json.dumps(finite_json(rec), allow_nan=False)  # a non-finite value as null, as every writer
             if sink is not None:
                 sink.write(line + "\n")
                 sink.flush()

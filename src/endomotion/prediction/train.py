@@ -13,7 +13,7 @@ import torch
 
 from ..config import from_dict, to_dict
 from ..estimation.train import resolve_precision
-from ..io.atomic import atomic_write_text
+from ..io.atomic import atomic_write_json, atomic_write_text
 from ..models.checkpoint import load_state_dict_checked, read_checkpoint
 from ..utils.resume import _rank_zero, claim_run_folder
 from .checkpoint import save_predictor
@@ -175,7 +175,6 @@ def _training_motions(dm: SequenceDataModule, cfg: PredictorTrainConfig):
 def _resolve_residual(sequences, cfg: PredictorTrainConfig, out: Path):
     """``residual: auto | ar`` resolved on the training motions (:mod:`~endomotion.prediction.residual`), recorded
     in ``residual.json``; the same data give the same choice, so a resumed run resolves it alike."""
-    import json
 
     from .residual import choose_residual
 
@@ -184,14 +183,13 @@ def _resolve_residual(sequences, cfg: PredictorTrainConfig, out: Path):
         mpd = ", ".join(f"{k} {v:.2f}" for k, v in info["mpd"].items())
         print(f"residual start: {info['choice']} {'' if residual is None else residual} (training MPD px: {mpd})",
               file=sys.stderr, flush=True)
-        atomic_write_text(out / "residual.json", json.dumps(info, indent=1) + "\n")
+        atomic_write_json(out / "residual.json", info, indent=1)
     return residual
 
 
 def _fit_history(module: PredictionModule, sequences, cfg: PredictorTrainConfig, out: Path) -> None:
     """The history warm start (:mod:`~endomotion.prediction.history_fit`) on the training sequences' motions,
     recorded in ``history_fit.json``."""
-    import json
 
     from ..utils.progress import Progress, RichProgress
     from .history_fit import fit_history
@@ -203,7 +201,7 @@ def _fit_history(module: PredictionModule, sequences, cfg: PredictorTrainConfig,
         print(f"history fit: {info['steps']} steps on {info['sequences']} sequences ({info['anchors']} anchors) in "
               f"{info['seconds']:.0f} s, training MPD {info['mpd_first']:.2f} -> {info['mpd_last']:.2f} px",
               file=sys.stderr, flush=True)
-        atomic_write_text(out / "history_fit.json", json.dumps(info, indent=1) + "\n")
+        atomic_write_json(out / "history_fit.json", info, indent=1)
 
 
 def _averaging(cfg) -> list:
