@@ -15,7 +15,7 @@ from pathlib import Path
 
 from .. import __version__
 from ..errors import EndomotionError
-from . import data, demo, deploy, estimation, evaluation, prediction
+from . import data, demo, deploy, drive, estimation, evaluation, prediction
 
 __all__ = ["build_parser", "main"]
 
@@ -24,6 +24,7 @@ COMMANDS = (  # in the order of `endomotion --help`
     estimation.add_estimate, estimation.add_train_estimator, prediction.add_train,
     evaluation.add_evaluate, evaluation.add_report, estimation.add_segments, estimation.add_bench_estimators,
     evaluation.add_stats, deploy.add_live, deploy.add_export, demo.add_demo,
+    drive.add_drive,
 )
 
 
