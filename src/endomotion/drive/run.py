@@ -88,6 +88,7 @@ class DriveResult:
 
     summary: dict
     camera: np.ndarray  # (n, 3, 3)
+    params: np.ndarray  # (n, 4) centre x, y (world px), zoom, roll (rad)
     tips_world: np.ndarray  # (n, k, 2)
     active: np.ndarray  # (n,)
     tip_distance: np.ndarray  # (n,) half-diagonals
@@ -273,7 +274,8 @@ def drive(config: DriveConfig, *, checkpoint: str | os.PathLike | None = None, o
         "timing": {"build_s": round(build_s, 3), "loop_s": round(loop_s, 3), "render_s": round(render_s, 3),
                    "realtime_factor": round(loop_s / (n / world.fps), 3)},
     })
-    res = DriveResult(summary, world.traj.camera.copy(), world.tips_all.copy(), world.traj.active.copy(), dist, speed)
+    res = DriveResult(summary, world.traj.camera.copy(), world.traj.params.copy(), world.tips_all.copy(),
+                      world.traj.active.copy(), dist, speed)
     if out_dir is not None:
         from ..io.atomic import atomic_path, atomic_write_json
 
