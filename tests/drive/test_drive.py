@@ -144,7 +144,8 @@ def test_learned_runs_with_a_hand_wired_checkpoint(hand_wired, tmp_path, runs):
     m = json.loads((tmp_path / "l" / "drive.json").read_text())
     assert KEYS <= set(m) and m["predictions"] > 10 and m["latency_ms"]["p99"] > 0
     assert sum(m["servo"].values()) == m["predictions"] and (tmp_path / "l" / "drive.mp4").stat().st_size > 1000
-    assert np.array_equal(res.tips_world, runs["static"].tips_world[:50])  # the same surgeon
+    assert m["frames"] == 50 and m["preroll_frames"] == 75 and m["first_prediction_frame"] < 75
+    assert np.array_equal(res.tips_world, runs["static"].tips_world[:125])  # the same surgeon
 
 
 def _one_line_error(capsys) -> str:

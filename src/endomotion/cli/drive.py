@@ -20,6 +20,8 @@ def add_drive(sub) -> None:
     s.add_argument("--checkpoint", help="predictor.pt of `train` or `demo` (learned only)")
     s.add_argument("--seed", type=int, default=0, help="the operation (world, instruments) to simulate")
     s.add_argument("--seconds", type=_positive_float, default=60.0, help="length of the operation")
+    s.add_argument("--preroll", type=float, default=3.0,
+                   help="seconds the operation runs before the scored --seconds (the live assistant's warm-up)")
     s.add_argument("--out", type=Path, required=True, help="output folder (drive.json, timeline.png, timeline.npz)")
     s.add_argument("--video", action="store_true", help="also write drive.mp4: the camera's view with the tip marked")
     s.add_argument("--teacher", default="human", choices=["human", "smooth"],
@@ -43,9 +45,9 @@ def cmd_drive(args) -> int:
     from ..drive.run import DriveConfig, drive
     from ..utils.progress import RichProgress
 
-    cfg = DriveConfig(controller=args.controller, seed=args.seed, seconds=args.seconds, teacher=args.teacher,
-                      size=args.size, view_angle_deg=args.view_angle, gain=args.gain, estimator=args.estimator,
-                      backend=args.backend)
+    cfg = DriveConfig(controller=args.controller, seed=args.seed, seconds=args.seconds, preroll_s=args.preroll,
+                      teacher=args.teacher, size=args.size, view_angle_deg=args.view_angle, gain=args.gain,
+                      estimator=args.estimator, backend=args.backend)
     with RichProgress() as progress:
         res = drive(cfg, checkpoint=args.checkpoint, out=args.out, video=args.video, overwrite=args.overwrite,
                     progress=progress)

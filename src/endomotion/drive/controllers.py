@@ -224,7 +224,9 @@ class LearnedController(Controller):
                             "p99": round(float(np.percentile(lat, 99)), 3),
                             "max": round(float(lat.max()), 3), "n": int(lat.size)} if lat.size else None),
             "predictions": int(lat.size), "servo": dict(sorted(self.reasons.items())),
+            "first_prediction_frame": self.predictions[0][0] if self.predictions else None,
             "labels": dict(sorted(self.labels.items())), "skipped": int(a.skipped), "resets": int(a.resets),
+            "crop_box": None if a.box is None else [a.box.x0, a.box.y0, a.box.w, a.box.h],  # the one it detected
             "servo_config": {"gain": round(s.gain, 4), "depth": s.depth, "max_v": s.max_v, "max_w": s.max_w,
                              "max_err_px": s.max_err_px, "view_angle_deg": s.view_angle_deg,
                              "insertion_m": s.insertion_m, "sigma": round(a.sigma, 4)},

@@ -38,7 +38,11 @@ class DriveConfig:
 
     Attributes:
         controller: ``learned``, ``scripted``, ``reactive`` or ``static``.
-        seed, seconds: the operation (the world of this seed, this long).
+        seed, seconds: the operation (the world of this seed) and how long it is scored.
+        preroll_s: the operation runs this long before the scored ``seconds`` (every controller alike, with the same
+            instruments): the live assistant is switched on before the measurement starts, so that its warm-up
+            (the field-of-view detection and a full recall window, ``(N - 1) dn + 5`` frames: 2.8 s for the demo's
+            predictor) is not scored as a camera that cannot move.
         teacher: the scripted controller's assistant: ``human`` (the default world's hand-held camera) or ``smooth``.
         size: source frames ``(H, W)`` (default the demo's 360x640, what its predictor was trained on).
         limits: the scope holder's limits. reactive: the reactive servo.
@@ -53,6 +57,7 @@ class DriveConfig:
     controller: str = "learned"
     seed: int = 0
     seconds: float = 60.0
+    preroll_s: float = 3.0
     teacher: str = "human"
     size: tuple[int, int] = DEFAULT_SIZE
     limits: ScopeLimits = field(default_factory=ScopeLimits)
@@ -73,6 +78,8 @@ class DriveConfig:
             raise UsageError(f"teacher must be one of {', '.join(TEACHERS)}, got {self.teacher!r}")
         if not (math.isfinite(self.seconds) and self.seconds > 0):
             raise UsageError(f"seconds must be > 0, got {self.seconds}")
+        if not (math.isfinite(self.preroll_s) and self.preroll_s >= 0):
+            raise UsageError(f"preroll must be >= 0 s, got {self.preroll_s}")
         if self.gain is not None and not (math.isfinite(self.gain) and self.gain > 0):
             raise UsageError(f"gain must be > 0, got {self.gain}")
         for k in ("hfov_deg", "working_distance_m", "insertion_m"):
@@ -167,7 +174,7 @@ def _mark(view: np.ndarray, tip: np.ndarray | None) -> np.ndarray:
     return out
 
 
-def _plot(path: Path, fps: float, dist: np.ndarray, speed: np.ndarray, title: str, box) -> None:
+def _plot(path: Path, fps: float, dist: np.ndarray, speed: np.ndarray, title: str, box, p0: int) -> None:
     from matplotlib.figure import Figure
 
     from ..viz.plots import _save
@@ -183,8 +190,10 @@ def _plot(path: Path, fps: float, dist: np.ndarray, speed: np.ndarray, title: st
     ax1.set_title(title, fontsize=10)
     ax2.plot(t[1:], speed, lw=0.8, color="tab:blue")
     ax2.set_ylabel("camera speed\n(px/frame)")
-    ax2.set_xlabel("time (s)")
+    ax2.set_xlabel("time (s); grey: the pre-roll, not scored")
     for ax in (ax1, ax2):
+        if p0 > 0:
+            ax.axvspan(0, p0 / fps, color="grey", alpha=0.15, lw=0)
         ax.grid(alpha=0.3)
         ax.set_xlim(0, max(t[-1], 1e-3) if len(t) else 1)
     fig.tight_layout()
@@ -210,9 +219,9 @@ def drive(config: DriveConfig, *, checkpoint: str | os.PathLike | None = None, o
     from ..data.synth import SynthConfig
 
     t_build = time.perf_counter()
-    world = World.create(cfg.seed, cfg.seconds, config=SynthConfig(size=tuple(cfg.size), camera="human"),
-                         hfov_deg=cfg.hfov_deg, working_distance_m=cfg.working_distance_m,
-                         insertion_m=cfg.insertion_m)
+    world = World.create(cfg.seed, cfg.preroll_s + cfg.seconds,
+                         config=SynthConfig(size=tuple(cfg.size), camera="human"), hfov_deg=cfg.hfov_deg,
+                         working_distance_m=cfg.working_distance_m, insertion_m=cfg.insertion_m)
     limiter = PoseLimiter(cfg.limits, world.geometry, 1.0 / world.fps)
     prog = as_progress(progress)
     n = world.n_frames
@@ -256,12 +265,15 @@ def drive(config: DriveConfig, *, checkpoint: str | os.PathLike | None = None, o
             if (i + 1) % 25 == 0 or i + 1 == n:
                 prog.advance(task, 25 if (i + 1) % 25 == 0 else n % 25)
         loop_s = time.perf_counter() - t0
+    p0 = min(n - 1, int(round(cfg.preroll_s * world.fps)))  # the first scored frame
     tips_frame = np.stack([world.tip_image(i) for i in range(n)])
-    tip_fig, dist = tip_figures(tips_frame, world.box)
-    duv = per_frame_motion(world.traj.camera, world.box)
-    mot_fig, speed = motion_figures(duv, world.fps)
+    _, dist = tip_figures(tips_frame, world.box)
+    tip_fig, _ = tip_figures(tips_frame[p0:], world.box)
+    speed = motion_figures(per_frame_motion(world.traj.camera, world.box), world.fps)[1]
+    mot_fig, _ = motion_figures(per_frame_motion(world.traj.camera[p0:], world.box), world.fps)
     summary = {
-        "controller": cfg.controller, "seed": int(cfg.seed), "seconds": float(cfg.seconds), "frames": int(n),
+        "controller": cfg.controller, "seed": int(cfg.seed), "seconds": float(cfg.seconds), "frames": int(n - p0),
+        "preroll_frames": int(p0),
         "fps": world.fps, **{k: round(v, 6) for k, v in {**tip_fig, **mot_fig}.items()},
         "latency_ms": None,
     }
@@ -283,10 +295,10 @@ def drive(config: DriveConfig, *, checkpoint: str | os.PathLike | None = None, o
         with atomic_path(out_dir / "timeline.npz") as tmp:
             with open(tmp, "wb") as f:
                 np.savez_compressed(f, camera=res.camera, tips_world=res.tips_world, active=res.active,
-                                    tip_distance=dist, speed=speed)
+                                    tip_distance=dist, speed=speed, scored_from=p0)
         title = f"{cfg.controller} seed {cfg.seed}: tip in view {tip_fig['tip_in_view']:.3f}, centring " \
                 f"{tip_fig['centring_error']:.3f}, shaking {mot_fig['shaking']:.3f} px/frame²"
-        _plot(out_dir / "timeline.png", world.fps, dist, speed, title, world.box)
+        _plot(out_dir / "timeline.png", world.fps, dist, speed, title, world.box, p0)
         res.outputs = {"drive.json": str(out_dir / "drive.json"), "timeline.npz": str(out_dir / "timeline.npz"),
                        "timeline.png": str(out_dir / "timeline.png")}
         if writer is not None:
