@@ -43,8 +43,9 @@ def interval(x: list[float]) -> tuple[float, float, float]:
     return m, m - h, m + h
 
 
-def fmt(x: list[float], digits: int = 3) -> str:
+def fmt(x: list[float], digits: int = 3, share: bool = False) -> str:
     m, lo, hi = interval(x)
+    lo, hi = max(lo, 0.0), min(hi, 1.0) if share else hi  # every figure is >= 0, shares <= 1
     return f"{m:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
 
 
@@ -78,8 +79,8 @@ def table(runs: dict[str, list[dict]]) -> str:
     rows = []
     for c, rs in runs.items():
         lat = [r["latency_ms"] for r in rs if r.get("latency_ms")]
-        rows.append([c, len(rs), *[fmt([r[k] for r in rs], 1 if k in ("path_px", "moves_per_min") else 3)
-                                   for k in FIGURES],
+        rows.append([c, len(rs), *[fmt([r[k] for r in rs], 1 if k in ("path_px", "moves_per_min") else 3,
+                                       share=k.startswith("tip_")) for k in FIGURES],
                      (f"{np.mean([x['p50'] for x in lat]):.1f} / {np.mean([x['p99'] for x in lat]):.1f}"
                       if lat else "-"),
                      f"{np.mean([r['timing']['realtime_factor'] for r in rs]):.2f}"])
@@ -121,7 +122,7 @@ def main(argv=None) -> int:
         "",
         f"{machine_header()}",
         "",
-        "Mean over seeds [95 % t-interval over seeds].",
+        "Mean over seeds [95 % t-interval over seeds, clipped to the figure's range].",
         "",
         table(runs),
         "",

@@ -240,8 +240,10 @@ def drive(config: DriveConfig, *, checkpoint: str | os.PathLike | None = None, o
             out_dir.mkdir(parents=True, exist_ok=True)
             writer = stack.enter_context(VideoWriter(out_dir / "drive.mp4", fps=world.fps))
         render = ctl.needs_frames or writer is not None
-        if render:
-            world.render  # noqa: B018  (the world texture is made on the first frame, counted in build_s)
+        if render:  # the world texture, before the clock starts (the flap reads frame 0's camera: the start pose)
+            c, z, r = world.pose
+            world.set_pose(0, c, z, r)
+            world.renderer()
         build_s = time.perf_counter() - t_build
         task = prog.task(f"drive {cfg.controller} seed {cfg.seed}", total=n)
         t0 = time.perf_counter()

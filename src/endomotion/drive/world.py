@@ -180,9 +180,13 @@ class World:
 
     def render(self, i: int) -> np.ndarray:
         """Frame ``i`` (uint8 RGB, ``config.size``) at the camera and instruments set for it. Frames must be rendered
-        in order (each draws its noise image); the renderer (and the world texture, ~1 s) is made on first use."""
+        in order (each draws its noise image); the renderer is made on first use (:meth:`renderer`)."""
+        return self.renderer().render(i)
+
+    def renderer(self):
+        """The frame renderer (made once: the world texture takes ~1 s at 640x360; needs the camera of frame 0)."""
         if self._renderer is None:
             from ..data.synth.render import _Renderer
 
             self._renderer = _Renderer(self.config, self.traj, self.seed)
-        return self._renderer.render(i)
+        return self._renderer
