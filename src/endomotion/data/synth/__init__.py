@@ -19,8 +19,8 @@ One module a job:
 
 * :mod:`.config` - :class:`SynthConfig`, :class:`CameraPolicy`, :class:`ToolMotion`, the seed's random streams;
 * :mod:`.camera` - camera matrices, the field of view, world bounds, ground truth (:func:`ground_truth_duv`);
-* :mod:`.policy` - the simulation: :class:`CameraAssistant`, :class:`Instrument`, :func:`simulate` ->
-  :class:`Trajectory`;
+* :mod:`.policy` - the simulation's parts: :class:`CameraAssistant`, :class:`Instrument`, :class:`Trajectory`;
+* :mod:`.simulate` - :func:`simulate`: one video's layout and frame loop -> :class:`Trajectory`;
 * :mod:`.hand` - ``camera="human"``: :class:`~.hand.HumanAssistant`, the hand's moves and perturbations;
 * :mod:`.texture` - the world texture (procedural, or a mosaic of images);
 * :mod:`.render` - frames of a trajectory (deformation, tools, optics, overlay);
@@ -31,7 +31,8 @@ One module a job:
 from .camera import camera_matrix, ground_truth_duv, min_jerk, still_fraction
 from .config import CAMERA_MODES, CameraPolicy, HandMotion, SynthConfig, ToolMotion
 from .files import SIDECAR_KEY, SIDECAR_VERSION, SynthVideo, is_complete, synthesize, synthesize_video, video_seeds
-from .policy import Trajectory, simulate
+from .policy import Trajectory
+from .simulate import simulate
 
 __all__ = [
     "CAMERA_MODES",

@@ -28,8 +28,9 @@ from ...io.motion_table import MotionTable, write_motion_table
 from ...io.video import VideoWriter
 from .camera import _apply, ground_truth_duv, still_fraction
 from .config import SynthConfig
-from .policy import Trajectory, simulate
+from .policy import Trajectory
 from .render import _Renderer
+from .simulate import simulate
 
 __all__ = ["SIDECAR_KEY", "SIDECAR_VERSION", "SynthVideo", "synthesize_video", "synthesize", "synthesize_splits",
            "video_seeds", "is_complete"]

@@ -34,11 +34,12 @@ One module per kind of source, each a producer run by the shared machinery of :m
   (:mod:`._pyav`);
 - :mod:`.folder` (images, OpenCV); :mod:`.bag` (ROS 1 / ROS 2 bags, rosbags; :func:`ros_image_to_rgb`);
 - :mod:`.base`: :class:`Frame`, the reader thread and its hand-over, :class:`FrameSource` (and
-  :meth:`FrameSource.from_iterable` for frames in memory), :func:`open_source`, which picks the kind.
+  :meth:`FrameSource.from_iterable` for frames in memory); :mod:`.open`: :func:`open_source`, which picks the kind.
 """
 
 from .bag import ROS_IMAGE_ENCODINGS, ROS_IMAGE_TYPES, ros_image_to_rgb
-from .base import DEFAULT_FOLDER_FPS, IMAGE_SUFFIXES, READ_AHEAD, URL_SCHEMES, Frame, FrameSource, open_source
+from .base import DEFAULT_FOLDER_FPS, IMAGE_SUFFIXES, READ_AHEAD, URL_SCHEMES, Frame, FrameSource
+from .open import open_source
 
 __all__ = ["Frame", "FrameSource", "open_source", "IMAGE_SUFFIXES", "URL_SCHEMES", "ROS_IMAGE_ENCODINGS",
            "READ_AHEAD", "DEFAULT_FOLDER_FPS", "ROS_IMAGE_TYPES", "ros_image_to_rgb"]

@@ -25,7 +25,7 @@ ROS_IMAGE_ENCODINGS = _RAW_ENCODINGS + ("CompressedImage: jpeg", "CompressedImag
 
 def open_bag(path: Path, topic: str | None = None, *, name: str | None = None, **kw) -> FrameSource:
     """A :class:`FrameSource` of a bag's image ``topic`` (None: its only one); ``name`` (the source as given) for
-    messages (``kw``: the source's options, :func:`~.base.open_source`'s).
+    messages (``kw``: the source's options, :func:`~.open.open_source`'s).
 
     Raises:
         EndomotionError: rosbags is not installed.

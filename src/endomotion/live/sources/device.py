@@ -12,7 +12,7 @@ __all__ = ["open_device"]
 
 def open_device(path: str, fps: float | None = None, *, stall_timeout_s: float = 5.0, **kw) -> FrameSource:
     """A :class:`FrameSource` of a V4L2 device, asked for ``fps`` (None: its default rate); ``stall_timeout_s`` is
-    also the open and read timeout (``kw``: the source's options, :func:`~.base.open_source`'s).
+    also the open and read timeout (``kw``: the source's options, :func:`~.open.open_source`'s).
 
     Raises:
         VideoError: no such device, permission denied, no answer within the timeout, no video stream.

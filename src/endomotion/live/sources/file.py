@@ -12,7 +12,7 @@ __all__ = ["open_file"]
 
 
 def open_file(path: Path, *, read_ahead: int = READ_AHEAD, **kw) -> FrameSource:
-    """A :class:`FrameSource` of a video file (``kw``: the source's options, :func:`~.base.open_source`'s).
+    """A :class:`FrameSource` of a video file (``kw``: the source's options, :func:`~.open.open_source`'s).
 
     Raises:
         VideoError: a missing, empty or unreadable file, one without a video stream (the library's own one-line

@@ -16,7 +16,7 @@ __all__ = ["open_folder"]
 
 def open_folder(folder: Path, fps: float = DEFAULT_FOLDER_FPS, **kw) -> FrameSource:
     """A :class:`FrameSource` of a folder's images at ``fps`` (``kw``: the source's options,
-    :func:`~.base.open_source`'s).
+    :func:`~.open.open_source`'s).
 
     Raises:
         VideoError: a folder without images, a first image that cannot be read.

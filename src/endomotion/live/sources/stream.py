@@ -13,7 +13,7 @@ __all__ = ["open_stream"]
 
 def open_stream(url: str, *, stall_timeout_s: float = 5.0, **kw) -> FrameSource:
     """A :class:`FrameSource` of a stream URL; ``stall_timeout_s`` is also the connect and read timeout (``kw``:
-    the source's options, :func:`~.base.open_source`'s).
+    the source's options, :func:`~.open.open_source`'s).
 
     Raises:
         VideoError: no answer within the timeout, connection refused, a protocol this FFmpeg cannot read, no
