@@ -26,9 +26,10 @@ from endomotion.prediction.config import PredictorTrainConfig
 FLAT = json.loads((Path(__file__).parent / "fixtures" / "flat_presets.json").read_text())
 NAMESPACE = {PredictorTrainConfig: "predictor", EstimatorTrainConfig: "estimator"}
 # deliberate changes since the flat presets, each with its reason: the default estimator became `guided`
-# (session 7, docs/estimator.md); the demo's predictor corrects Taylor O(1) of its history (docs/prediction.md)
+# (session 7, docs/estimator.md); the demo's predictor corrects the best simple baseline of its training motions and
+# draws its sequences uniformly (the human world, docs/real-motion.md)
 CHANGED = {"cholec80": {"estimator": "guided"},
-           "demo": {"residual": 1, "photometric": {"hue": 0.0, "fog_p": 0.0}, "input_size": [48, 64], "epochs": 12,
+           "demo": {"residual": "auto", "sampler": "uniform", "photometric": {"hue": 0.0, "fog_p": 0.0}, "input_size": [48, 64], "epochs": 12,
                     "milestones": [], "val_every": 4, "checkpoint_every": 4, "lr": 1.0e-4, "gamma": 0.5,
                     "history_fit_steps": 2000}}
 # presets that did not exist then: fine-tuning on real textures; the images-only predictor started from the estimator

@@ -1,8 +1,7 @@
 # Small enough for 2 CPU cores (the embedded demo): ResNet-18 at 48x64 that also sees the recall motions
-# (history: ours, not the paper's; docs/prediction.md) and corrects their Taylor O(1) extrapolation
-# (residual), targets from the offline motion table (conjugated exactly through the geometric
-# augmentation: no estimator pass per step), all sequences with anchors
-# drawn 5x as often (anchor_weight's default), after a history warm start (below). About 2 CPU minutes; see
+# (history: ours, not the paper's; docs/prediction.md) and corrects the best simple baseline's extrapolation of
+# them (residual, below), targets from the offline motion table (conjugated exactly through the geometric
+# augmentation: no estimator pass per step), all sequences drawn alike, after a history warm start (below). About 2 CPU minutes; see
 # docs/prediction.md for longer runs.
 # The rest (N = 14, M = 1, dn = dc = 5, lambda = 0.1, Adam, the geometric augmentation) are the defaults.
 # 48x64 rather than 96x128: a training step costs 0.5 instead of 1.2 s on a 2-core Xeon, and at a fixed budget
@@ -14,9 +13,15 @@
 backbone: resnet18
 input_size: [48, 64]
 history: true
-# predict a correction to Taylor O(1) of the recall motions: starts at that baseline instead of at "no motion"
-residual: 1
-sampler: weighted
+# predict a correction to the best simple baseline of the training motions (residual: auto, prediction/residual.py):
+# on the hand-held camera of the demo's world (and on real footage) that is a damped repeat-last (AR(1), a ~ 0.36),
+# not Taylor O(1), the worst start there. Before the human world: residual 1 (Taylor O(1)).
+residual: auto
+# every training sequence drawn alike (the paper's importance sampling, `weighted`, draws the moving ones 5x as
+# often and teaches the model to invent motion where the camera is still). On seed 1 of the human world, the
+# tuning seed, as deployed, vs the best baseline (docs/real-motion.md): weighted + Taylor O(1) start -1.1 % on
+# anchors / +35.4 % on all; weighted + auto -0.3 % / +14.9 %; uniform + auto -3.3 % / +5.3 %.
+sampler: uniform
 samples_per_epoch: 160
 targets: table
 # History warm start (prediction/history_fit.py): the history MLP and the head are first fitted on the training
