@@ -576,6 +576,7 @@ def _evaluate(out: Path, run: Path, motion: Path, plan: _Plan, state: _State,
         _say(f"[6/7] real footage: {real.clip.name} against the estimator's motions (sigma {real.sigma:.2f} px over "
              f"the clip's motions) -> {ev_dir / 'real_footage'}")
         ev = evaluate(real.db, [run / "predictor.pt"], motion=real.motion,
+                      fitted=_training_baselines(out, run, motion),
                       config=EvaluateConfig(split="test", target="estimator", inputs="estimator", sigma=real.sigma,
                                             checkpoint_names=list(opts["checkpoint_names"])))
         ev.results.update(title=REAL_TITLE.format(clip=real.clip.name), clip=real.clip.name)
@@ -592,6 +593,24 @@ def _evaluate(out: Path, run: Path, motion: Path, plan: _Plan, state: _State,
     print(format_run(done))
     state.finish("evaluate")
     return done.evaluation.results, further["real_footage"].results if further else None, ev_dir, done.report
+
+
+def _training_baselines(out: Path, run: Path, motion: Path):
+    """The Kalman filter and the AR baseline fitted on the predictor's training videos (the demo DB's training split
+    of the estimator's motions, as evaluate fits them): a real clip has no training split of its own, and a
+    deployed baseline is fitted where the predictor learned."""
+    from .data.sequences import SequenceSpec
+    from .evaluation.evaluate import fit_baselines
+    from .io.motion_table import read_motion_table
+    from .io.store import FrameStore
+    from .prediction.checkpoint import read_predictor
+
+    meta = read_predictor(run / "predictor.pt")[1]
+    dn = int(meta.get("dn") or STEP)
+    spec = SequenceSpec(int(meta["recall"]), int(meta["preview"]), dn, dn)
+    kf, kinfo, ar, ainfo = fit_baselines(FrameStore(out / "db"), spec, read_motion_table(motion), motion.name)
+    where = f"the predictor's training videos (train split of the demo DB's {motion.name})"
+    return kf, {**kinfo, "fitted_on": where}, ar, {**ainfo, "fitted_on": where}
 
 
 def _stats(out: Path, motion: Path) -> dict:

@@ -37,8 +37,8 @@ from .baselines import BASELINES, ARMotion, KalmanCV, baseline_predictions, fit_
 from .bootstrap import block_length
 from .summary import SUBSETS, sigma_for, subset_masks, summarize, table_name
 
-__all__ = ["EvaluateConfig", "EvaluationResult", "evaluate", "format_results", "write_outputs", "write_figures",
-           "TARGETS", "INPUTS"]
+__all__ = ["EvaluateConfig", "EvaluationResult", "evaluate", "fit_baselines", "format_results", "write_outputs",
+           "write_figures", "TARGETS", "INPUTS"]
 
 TARGETS = ("estimator", "truth")   # what predictions are scored against
 INPUTS = ("estimator", "target")   # where the recall motions of the baselines and history predictors come from
@@ -131,7 +131,11 @@ def _training_sequences(db: FrameStore, spec: SequenceSpec, inputs: MotionTable,
             torch.from_numpy(duv[keep, r])), None
 
 
-def _fit_baselines(db: FrameStore, spec: SequenceSpec, inputs: MotionTable, inputs_name: str, seed: int):
+FittedBaselines = tuple  # (KalmanCV, its info, ARMotion, its info): what fit_baselines returns
+
+
+def fit_baselines(db: FrameStore, spec: SequenceSpec, inputs: MotionTable, inputs_name: str,
+                  seed: int = 0) -> FittedBaselines:
     """The fitted baselines, ``(kalman, kalman_info, ar, ar_info)``: the Kalman filter's noise ratio and the AR
     coefficients fitted on the training split's sequences of the inputs table (predicting its next motion).
     Without training sequences (no train split, or none of its videos in the inputs table, or none long enough)
@@ -203,7 +207,8 @@ def _run_model(model, meta: dict, db_root, index: SequenceIndex, recall: torch.T
 
 def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str | Path | MotionTable,
              config: EvaluateConfig | None = None, tables: dict[str, str | Path | MotionTable] | None = None,
-             motion_name: str | None = None, progress=None, reuse: EvaluationResult | None = None) -> EvaluationResult:
+             motion_name: str | None = None, progress=None, reuse: EvaluationResult | None = None,
+             fitted: FittedBaselines | None = None) -> EvaluationResult:
     """Per-sequence MPD of each predictor and baseline, and the summary (:func:`~.summary.summarize`).
 
     Args:
@@ -216,6 +221,9 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
             predictions of the sequences it scored (matched by video and last recall frame, under the same name)
             are taken from it, and the model runs only on the sequences it lacks; a model with history only when
             the recall inputs are the same (one without history sees frames only).
+        fitted: the Kalman filter and the AR baseline fitted elsewhere (:func:`fit_baselines` on the DB the
+            predictors were trained on: the demo's real-footage check, whose clip has no training split), used
+            instead of a fit on this DB's training split.
 
     Returns:
         An :class:`EvaluationResult` over the scored sequences (target and needed recall motions valid).
@@ -260,7 +268,7 @@ def evaluate(db_root: str | Path, checkpoints: list[str | Path], *, motion: str 
     uses_history = any(m.history for m, _ in models)
     k0 = needed_pairs(spec.recall, spec.preview, uses_history)[0]
     ok = tgt_valid[:, r:].all(1) & recall_valid[:, k0:].all(1)
-    kalman, kalman_info, ar, ar_info = _fit_baselines(db, spec, in_table, in_label, cfg.seed)
+    kalman, kalman_info, ar, ar_info = fitted or fit_baselines(db, spec, in_table, in_label, cfg.seed)
     # from here on only the scored sequences
     index = SequenceIndex(spec, index.video[ok], index.start[ok], index.frames)
     if len(index) == 0:
