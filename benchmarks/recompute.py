@@ -1,6 +1,6 @@
 """Recompute an evaluation's figures independently and check its files against them.
 
-    python benchmarks/recompute.py DEMO_DIR          # a demo folder: its evaluation/ and evaluation/vs_estimator/
+    python benchmarks/recompute.py DEMO_DIR          # a demo folder: evaluation/, vs_estimator/, real_footage/
     python benchmarks/recompute.py EVAL_DIR [--db DB] [--motion TABLE] [--history | --no-history]
 
 The scored sequences are rebuilt from the DB (splits and frame counts of manifest.json, the spec of results.json)
@@ -17,17 +17,27 @@ import sys
 from pathlib import Path
 
 
-def _targets(folder: Path, db: Path | None, motion: Path | None) -> list[tuple[Path, Path | None, Path | None]]:
-    """(evaluation folder, db, motion) of a demo folder (its summary.json) or of one evaluation folder, and of the
+def _targets(folder: Path, db: Path | None, motion: Path | None) -> list[tuple[Path, dict]]:
+    """(evaluation folder, check_evaluation's options) of a demo folder (its summary.json: also its real-footage
+    check, on the clip's own DB with the baselines fitted on the demo DB) or of one evaluation folder, and of the
     further evaluations in its sub-folders."""
     summary = folder / "summary.json"
+    real = None
     if summary.is_file():
         s = json.loads(summary.read_text())
+        real = folder / "real" / "db"
         folder, db, motion = Path(s["evaluation"]), db or Path(s["db"]), motion or Path(s["motion"])
     if not (folder / "results.json").is_file():
         raise SystemExit(f"{folder}: no results.json (and no demo summary.json)")
     subs = sorted(p.parent for p in folder.glob("*/results.json") if (p.parent / "per_sequence.parquet").is_file())
-    return [(f, db, motion) for f in [folder, *subs]]
+    out = []
+    for f in [folder, *subs]:
+        if f.name == "real_footage" and real is not None:
+            out.append((f, {"db": real, "motion": next(real.glob("motion_*_step5.parquet")), "fit_db": db,
+                            "fit_motion": motion}))
+        else:
+            out.append((f, {"db": db, "motion": motion}))
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -42,9 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     from endomotion.evaluation.recompute import check_evaluation
 
     failed = 0
-    for folder, db, motion in _targets(a.folder, a.db, a.motion):
+    for folder, opts in _targets(a.folder, a.db, a.motion):
         try:
-            rec = check_evaluation(folder, db=db, motion=motion, history=a.history)
+            rec = check_evaluation(folder, history=a.history, **opts)
         except EvaluationError as e:
             failed += 1
             print(f"MISMATCH {e}", file=sys.stderr)

@@ -155,6 +155,13 @@ def test_quick_demo_ends_with_the_real_footage_check(quick_demo):
     assert r["subsets"]["all"]["n"] > 0 and np.isfinite(r["subsets"]["all"]["methods"]["predictor"]["mean"])
     assert json.loads((out / "evaluation" / "real_footage" / "results.json").read_text())["title"] == r["title"]
     assert r["title"] in Path(summary["report"]).read_text().replace("&#x27;", "'")
+    # its baselines fitted on the predictor's training videos, and the whole check rebuilt independently
+    assert r["ar"]["fitted_on"].startswith("the predictor's training videos") and not r["ar"]["default"]
+    from endomotion.evaluation.recompute import check_evaluation
+
+    real_db = out / "real" / "db"
+    check_evaluation(out / "evaluation" / "real_footage", db=real_db, motion=next(real_db.glob("motion_*_step5.parquet")),
+                     fit_db=Path(summary["db"]), fit_motion=Path(summary["motion"]))
 
 
 @pytest.mark.slow

@@ -147,7 +147,8 @@ def _motion_path(eval_dir: Path, db: Path, motion) -> Path:
 
 
 def recompute_evaluation(eval_dir: str | Path, *, db: str | Path | None = None, motion: str | Path | None = None,
-                         history: bool | None = None) -> Recomputed:
+                         history: bool | None = None, fit_db: str | Path | None = None,
+                         fit_motion: str | Path | None = None) -> Recomputed:
     """Rebuild the scored sequences of the evaluation in ``eval_dir`` and recompute σ, the subsets and the
     baselines (module docstring). Reads ``eval_dir/results.json`` for the settings only (spec, split, target,
     inputs, a given σ, the seed).
@@ -155,7 +156,9 @@ def recompute_evaluation(eval_dir: str | Path, *, db: str | Path | None = None, 
     Args:
         db: the frame store (default: ``db`` of ``results.json``). motion: the estimator's table (default: the
             ``motion`` of ``config.yaml`` in the DB folder). history: whether the scored sequences needed all
-            recall motions (default: ``spec.history`` of ``results.json``).
+            recall motions (default: ``spec.history`` of ``results.json``). fit_db, fit_motion: where the Kalman
+            and AR baselines were fitted when not on ``db``'s own training split (the demo's real-footage check:
+            the demo DB and its estimator table, the predictor's training videos).
 
     Raises:
         EvaluationError: a missing setting or file.
@@ -213,7 +216,14 @@ def recompute_evaluation(eval_dir: str | Path, *, db: str | Path | None = None, 
     subsets = {"anchor": anchor, "onset": onset, "still": ~anchor, "all": np.ones(len(anchor), bool)}
 
     seed = int(res.get("intervals", {}).get("seed", 0))
-    kf, kinfo, ar, ainfo = _fit_baselines(in_tab, {v: frames[v] for v in train}, n_rec, n_pre, dn, dc, seed)
+    if fit_db is not None:  # fitted on another DB's training split (its estimator table)
+        fman = json.loads((Path(fit_db) / "manifest.json").read_text())
+        fframes = {e["id"]: int(e["frames"]) for e in fman["videos"]}
+        ftrain = {e["id"]: fframes[e["id"]] for e in fman["videos"] if e.get("split") == "train"}
+        fit_tab = _pairs_by_video(Path(fit_motion), dn, fframes)
+    else:
+        fit_tab, ftrain = in_tab, {v: frames[v] for v in train}
+    kf, kinfo, ar, ainfo = _fit_baselines(fit_tab, ftrain, n_rec, n_pre, dn, dc, seed)
     mpd = {"zero": _mpd(torch.zeros(len(target), n_pre, 4, 2), target)}
     for order in range(3):
         mpd[f"taylor_o{order}"] = _mpd(taylor(recall[:, -(order + 1):], order, n_pre, WORK_SIZE), target)
@@ -232,7 +242,8 @@ def _close(a: float, b: float, atol: float, rtol: float) -> bool:
 
 
 def check_evaluation(eval_dir: str | Path, *, db: str | Path | None = None, motion: str | Path | None = None,
-                     history: bool | None = None, atol: float = 1e-3, rtol: float = 1e-4) -> Recomputed:
+                     history: bool | None = None, atol: float = 1e-3, rtol: float = 1e-4,
+                     fit_db: str | Path | None = None, fit_motion: str | Path | None = None) -> Recomputed:
     """:func:`recompute_evaluation`, then compare it with ``eval_dir``'s ``results.json`` and
     ``per_sequence.parquet`` (module docstring). Returns the recomputation with ``checks`` filled in.
 
@@ -240,7 +251,7 @@ def check_evaluation(eval_dir: str | Path, *, db: str | Path | None = None, moti
         RecomputeMismatch: anything disagrees (every disagreement listed, one per line).
     """
     eval_dir = Path(eval_dir)
-    rec = recompute_evaluation(eval_dir, db=db, motion=motion, history=history)
+    rec = recompute_evaluation(eval_dir, db=db, motion=motion, history=history, fit_db=fit_db, fit_motion=fit_motion)
     res = json.loads((eval_dir / "results.json").read_text())
     per = pq.read_table(eval_dir / "per_sequence.parquet").to_pydict()
     bad: list[str] = []

@@ -108,11 +108,13 @@ def test_cli_policy_set_sets_the_delay_and_the_cue(tmp_path):
 
 
 def test_cli_defaults_are_the_library_defaults():
+    """Except the camera: `synth` makes the hand-held camera by default, SynthConfig keeps the policy camera that
+    the library's pinned worlds (golden tests, fixtures, earlier figures) were made with."""
     args = build_parser().parse_args(["synth", "out", "--size", "320x180", "--tools-set", "far_prob=0.9"])
-    want = SynthConfig(size=SIZE, seconds=20.0, tool_motion={"far_prob": 0.9})
+    want = SynthConfig(size=SIZE, seconds=20.0, camera="human", tool_motion={"far_prob": 0.9})
     assert _synth_config(args) == want
     args = build_parser().parse_args(["synth", "out"])
-    assert _synth_config(args).to_dict() == SynthConfig(seconds=20.0).to_dict()
+    assert _synth_config(args).to_dict() == SynthConfig(seconds=20.0, camera="human").to_dict()
 
 
 @pytest.mark.parametrize("flag,item,words", [
