@@ -109,7 +109,7 @@ class TestErrors:
         assert choices("estimate", "estimator") == ESTIMATORS == choices("bench-estimators", "estimators")
         assert choices("estimate", "split") == SPLITS == choices("evaluate", "split")
         assert choices("evaluate", "target") == TARGETS and choices("evaluate", "inputs") == INPUTS
-        assert choices("synth", "camera") == ("policy", "still")
+        assert choices("synth", "camera") == ("policy", "still", "smooth", "human")
 
     def test_help_does_not_import_torch(self):
         r = subprocess.run([sys.executable, "-c", "import sys; from endomotion.cli import main\n"

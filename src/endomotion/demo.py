@@ -376,16 +376,16 @@ def run_demo(out: str | Path, *, videos: list[Path] | None = None, seed: int = 0
             _synth(out, cfg, seed, state, progress)
         rep = _prepare(out, inputs, split_file, state, progress)
     motion, est_name = _estimate(out, plan, state)
-    real_data = _real(out, real, plan, state)
     stats_summary = _stats(out, motion)
     run = report = results = real_results = ev_dir = None
     missing = [s for s in ("train", "val", "test") if s not in set(rep.splits.values())]
     if missing:  # a handful of user videos cannot be split by video
         _say(f"note: no {' and no '.join(missing)} videos (give at least 5 videos to split by video); "
              f"stopping after the motion statistics")
-        state.drop("train")
-        state.drop("evaluate")
+        for stage in ("real", "train", "evaluate"):
+            state.drop(stage)
     else:
+        real_data = _real(out, real, plan, state)
         run = _train(out, motion, plan, state)
         results, real_results, ev_dir, report = _evaluate(out, run, motion, plan, state, real_data)
 
@@ -516,9 +516,9 @@ def _real(out: Path, clip: Path | None, plan: _Plan, state: _State) -> _Real | N
     name = plan.options["estimate"]["estimator"]["name"]
     path = motion_table_path(db, name, STEP)
     if skip:
-        _reused("[3/7] real footage:", f"{clip.name} prepared and estimated")
+        _reused("[4/7] real footage:", f"{clip.name} prepared and estimated")
     else:
-        _say(f"[3/7] real footage: preparing and estimating {clip} -> {db}")
+        _say(f"[4/7] real footage: preparing and estimating {clip} -> {db}")
         _remove(out / "real")
         split = out / "real" / "splits.json"
         split.parent.mkdir(parents=True, exist_ok=True)
