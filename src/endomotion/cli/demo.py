@@ -15,6 +15,9 @@ def add_demo(sub) -> None:
     s.add_argument("--video", nargs="+", type=Path, help="use these videos instead of synthetic ones")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--quick", action="store_true", help="tiny data, for smoke tests")
+    s.add_argument("--camera", choices=("human", "smooth"), default="human",
+                   help="the synthetic camera: human (hand-held, calibrated on real footage; the default) or smooth "
+                        "(the minimum-jerk assistant of the earlier figures)")
     real = s.add_mutually_exclusive_group()
     real.add_argument("--real", type=Path,
                       help="real clip of the real-footage check (default: ../shared/data/endo.mp4 when it exists)")
@@ -26,8 +29,11 @@ def add_demo(sub) -> None:
 
 def cmd_demo(args) -> int:
     _quiet_lightning()
-    from ..demo import run_demo
+    from dataclasses import replace
+
+    from ..demo import DemoConfig, run_demo
 
     real = None if args.no_real else (args.real if args.real is not None else "default")
+    config = replace(DemoConfig.quick() if args.quick else DemoConfig(), camera=args.camera)
     return run_demo(args.out, videos=args.video, seed=args.seed, quick=args.quick, overwrite=args.overwrite,
-                    real=real)
+                    real=real, config=config)
