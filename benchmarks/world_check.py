@@ -4,11 +4,14 @@ median step-to-step correlation <= 0.60, on anchors O(1) >= 1.15x zero and O(2) 
     python benchmarks/world_check.py DEMO_DIR/db
 """
 import sys
+
 import numpy as np
+
 from endomotion.evaluation.shape import shape_of
 from endomotion.evaluation.stats import sigma_of
 from endomotion.io.motion_table import MotionTable, read_motion_table
 from endomotion.io.store import FrameStore
+
 db = FrameStore(sys.argv[1]); t = read_motion_table(f"{sys.argv[1]}/truth.parquet")
 train = [e.id for e in db.videos("train")]; test = [e.id for e in db.videos("test")]
 ok = (t.step == 5) & np.isin(t.video.astype(str), train) & t.valid
