@@ -1,12 +1,13 @@
 """``endomotion demo``: the whole pipeline on the embedded default (synthetic laparoscopy), or on your videos.
 
 Stages: synthesize -> prepare -> estimate camera motion (shipped deep estimator) -> motion statistics (and the
-estimator's error against the synthetic ground truth) -> train the ``demo`` predictor preset -> evaluate it
-against Taylor O(1)/O(2) on the test videos -> HTML report.
+estimator's error against the synthetic ground truth) -> the real clip prepared and estimated (``real``: the
+real-footage check's data, :data:`REAL_CLIP` by default) -> train the ``demo`` predictor preset -> evaluate it
+against every baseline on the test videos and on the real clip -> HTML report.
 
 Resuming. ``OUT/demo_state.json`` (:data:`STATE_FILE`, written atomically) records a fingerprint per stage —
-``synth`` (absent with ``--video``), ``prepare``, ``estimate``, ``train``, ``evaluate`` — and whether the stage
-finished. A fingerprint (:func:`fingerprint`, :func:`stage_fingerprints`) is the sha256 of a canonical JSON of
+``synth`` (absent with ``--video``), ``prepare``, ``estimate``, ``real``, ``train``, ``evaluate`` — and whether
+the stage finished. A fingerprint (:func:`fingerprint`, :func:`stage_fingerprints`) is the sha256 of a canonical JSON of
 the stage's name, its settings (the :class:`DemoConfig` fields, seed, ``--quick``, the library version, the
 options it uses: synthesis, prepare, estimator and its weights' sha256, the training preset, the evaluation
 protocol), the fingerprints of the stages it depends on and, for ``--video`` inputs, each video's resolved
@@ -31,7 +32,8 @@ State file (``format`` 1)::
 ``resumed`` says whether the latest run reused the stage, ``seconds`` how long the run that finished it took on
 it; ``info`` holds what a skipped stage still reports (prepare: the failed videos; estimate: the estimator's name
 and the motion table). ``OUT/summary.json`` names every output as an absolute path (``db``, ``motion``,
-``checkpoint``, ``evaluation``, ``report``, ``run``; ``null`` for a stage that did not run) beside the figures,
+``checkpoint``, ``evaluation``, ``report``, ``run``; ``null`` for a stage that did not run) beside the figures
+(``results``, and ``real_footage``: the real-footage check's results.json, or ``null``),
 ``seed``, the ``fingerprints`` and the ``resumed`` stages; ``timings_s`` holds the stages this run executed.
 """
 
