@@ -602,7 +602,7 @@ def _training_baselines(out: Path, run: Path, motion: Path):
     of the estimator's motions, as evaluate fits them): a real clip has no training split of its own, and a
     deployed baseline is fitted where the predictor learned."""
     from .data.sequences import SequenceSpec
-    from .evaluation.evaluate import fit_baselines
+    from .evaluation.evaluate import FittedBaselines, fit_baselines
     from .io.motion_table import read_motion_table
     from .io.store import FrameStore
     from .prediction.checkpoint import read_predictor
@@ -612,7 +612,7 @@ def _training_baselines(out: Path, run: Path, motion: Path):
     spec = SequenceSpec(int(meta["recall"]), int(meta["preview"]), dn, dn)
     kf, kinfo, ar, ainfo = fit_baselines(FrameStore(out / "db"), spec, read_motion_table(motion), motion.name)
     where = f"the predictor's training videos (train split of the demo DB's {motion.name})"
-    return kf, {**kinfo, "fitted_on": where}, ar, {**ainfo, "fitted_on": where}
+    return FittedBaselines(kf, {**kinfo, "fitted_on": where}, ar, {**ainfo, "fitted_on": where})
 
 
 def _stats(out: Path, motion: Path) -> dict:

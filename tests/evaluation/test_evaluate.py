@@ -42,6 +42,19 @@ def _cfg(**kw):
     return EvaluateConfig(**{"split": "val", "recall": 4, "dn": DN, "num_workers": 0, "bootstrap": 200, **kw})
 
 
+
+def _all_in_test(db_root, tmp_path):
+    """A copy of ``db_root`` whose videos are all in the test split (no training split)."""
+    import shutil
+
+    db = tmp_path / "db"
+    shutil.copytree(db_root, db)
+    m = json.loads((db / "manifest.json").read_text())
+    for e in m["videos"]:
+        e["split"] = "test"
+    (db / "manifest.json").write_text(json.dumps(m))
+    return db
+
 class TestKnownAnswers:
     def test_constant_velocity(self, pred_db):
         """Motion growing linearly with time: O(1), O(2) and Kalman exact, O(0) off by the growth per step."""
@@ -83,14 +96,7 @@ class TestKnownAnswers:
         assert res["subsets"]["all"]["n"] == len(frame) == res["subsets"]["anchor"]["n"] + res["subsets"]["still"]["n"]
 
     def test_sigma_without_a_train_split_is_an_error(self, pred_db, tmp_path):
-        import shutil
-
-        db = tmp_path / "db"
-        shutil.copytree(pred_db, db)
-        m = json.loads((db / "manifest.json").read_text())
-        for e in m["videos"]:
-            e["split"] = "test"
-        (db / "manifest.json").write_text(json.dumps(m))
+        db = _all_in_test(pred_db, tmp_path)
         t = _table(db, lambda v, f: 1.0)
         with pytest.raises(UsageError, match="--sigma"):
             evaluate(db, [], motion=t, config=_cfg(split="test"))
@@ -105,16 +111,9 @@ class TestKnownAnswers:
             self, pred_db, tmp_path):
         """No train split: the fixed default ratio, whatever the scored targets are (they never reach the fit),
         said in results.json and in the caption; with a train split, fitted there."""
-        import shutil
-
         from endomotion.evaluation.baselines import KalmanCV
 
-        db = tmp_path / "db"
-        shutil.copytree(pred_db, db)
-        m = json.loads((db / "manifest.json").read_text())
-        for e in m["videos"]:
-            e["split"] = "test"
-        (db / "manifest.json").write_text(json.dumps(m))
+        db = _all_in_test(pred_db, tmp_path)
         runs = [evaluate(db, [], motion=_table(db, lambda v, f, a=a: a * np.sin(f / (3 + a))),
                          config=_cfg(split="test", sigma=0.5)) for a in (1.0, 2.0)]
         for ev in runs:

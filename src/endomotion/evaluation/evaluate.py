@@ -14,6 +14,7 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pyarrow as pa
@@ -131,7 +132,14 @@ def _training_sequences(db: FrameStore, spec: SequenceSpec, inputs: MotionTable,
             torch.from_numpy(duv[keep, r])), None
 
 
-FittedBaselines = tuple  # (KalmanCV, its info, ARMotion, its info): what fit_baselines returns
+class FittedBaselines(NamedTuple):
+    """The baselines :func:`fit_baselines` fits, each with its ``results.json`` entry."""
+
+    kalman: KalmanCV
+    kalman_info: dict
+    ar: ARMotion
+    ar_info: dict
+
 
 
 def fit_baselines(db: FrameStore, spec: SequenceSpec, inputs: MotionTable, inputs_name: str,
@@ -148,14 +156,15 @@ def fit_baselines(db: FrameStore, spec: SequenceSpec, inputs: MotionTable, input
         coef, ainfo = fit_ar(*data)
         ar = ARMotion(coef)
         where = f"train split of {inputs_name}"
-        return kf, {**kinfo, "default": False, "fitted_on": where}, ar, {**ainfo, "default": False, "fitted_on": where}
+        return FittedBaselines(kf, {**kinfo, "default": False, "fitted_on": where},
+                               ar, {**ainfo, "default": False, "fitted_on": where})
     kf, ar = KalmanCV(), ARMotion()
     ratio = kf.q / kf.r
-    return (kf, {"ratio": ratio, "q": kf.q, "r": kf.r, "sequences": 0, "train_mpd": None, "default": True,
-                 "fitted_on": f"not fitted ({why}): the fixed default ratio q/r = {ratio:g}, never the evaluated "
-                              "split"},
-            ar, {"coef": list(ar.coef), "order": len(ar.coef), "sequences": 0, "train_mpd": None, "default": True,
-                 "fitted_on": f"not fitted ({why}): no motion, never the evaluated split"})
+    return FittedBaselines(
+        kf, {"ratio": ratio, "q": kf.q, "r": kf.r, "sequences": 0, "train_mpd": None, "default": True,
+             "fitted_on": f"not fitted ({why}): the fixed default ratio q/r = {ratio:g}, never the evaluated split"},
+        ar, {"coef": list(ar.coef), "order": len(ar.coef), "sequences": 0, "train_mpd": None, "default": True,
+             "fitted_on": f"not fitted ({why}): no motion, never the evaluated split"})
 
 
 def _table_predictions(name: str, table: MotionTable, index: SequenceIndex) -> torch.Tensor:

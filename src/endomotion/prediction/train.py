@@ -108,7 +108,7 @@ def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: Pr
             print(f"warning: {warning}", file=sys.stderr, flush=True)
     out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    sequences = _training_motions(dm, cfg) if cfg.residual in RESIDUAL_FITS or cfg.history_fit_steps > 0 else None
+    sequences = _training_motions(dm, cfg) if cfg.residual in RESIDUAL_FITS else None
     # the model gets the resolved residual (order or coefficients: the checkpoints hold it); config.yaml the setting
     model_cfg = replace(cfg, residual=_resolve_residual(sequences, cfg, out)) if cfg.residual in RESIDUAL_FITS else cfg
     module = PredictionModule(model_cfg, est, sigma=dm.sigma)
@@ -142,7 +142,7 @@ def train_predictor(db: str | os.PathLike, motion: str | os.PathLike, config: Pr
     resume = ckdir / "last.ckpt"
     resuming = bool(resume_run and resume.is_file())
     if cfg.history_fit_steps > 0 and not resuming:  # a resumed run has the fit in its checkpoint
-        _fit_history(module, sequences, cfg, out)
+        _fit_history(module, sequences if sequences is not None else _training_motions(dm, cfg), cfg, out)
     trainer.fit(module, datamodule=dm, ckpt_path=str(resume) if resuming else None)
     if trainer.current_epoch % cfg.checkpoint_every:  # the last epochs fell between saves: last.ckpt is the end
         trainer.save_checkpoint(resume)
